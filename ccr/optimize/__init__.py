@@ -1,0 +1,1 @@
+"""Path generation and speed profiles: ``optimize(timeline) -> Motions``."""

@@ -1,0 +1,263 @@
+"""The plan: absolute times, barrier releases and sampled trajectories; ``plan.json``'s model.
+
+``Plan.to_json`` produces the contract documented in ``docs/plan-format.md`` and checked by
+``ccr/schemas/plan.schema.json``.  Every target and every outside tool reads that file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ccr.diagnostics import Diagnostic
+from ccr.optimize.motion import Motion
+from ccr.optimize.path import FloatArray
+from ccr.timeline.ir import Barrier, Pose, RobotDecl, Scene, Segment
+
+PLAN_FORMAT = "ccr-plan"
+PLAN_VERSION = 1
+#: The EV3 control period: plan samples are uniform at this step unless told otherwise.
+DEFAULT_DT = 0.02
+
+
+@dataclass(frozen=True, slots=True)
+class Samples:
+    """Uniform samples of one robot over the whole show (see ``docs/plan-format.md``).
+
+    ``v`` is signed (negative when backing); ``omega`` is deg/s, clockwise positive; wheel speeds
+    are deg/s of wheel rotation, positive driving forward.
+    """
+
+    t: FloatArray
+    x: FloatArray
+    y: FloatArray
+    heading: FloatArray
+    v: FloatArray
+    omega: FloatArray
+    curvature: FloatArray
+    wheel_left: FloatArray
+    wheel_right: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedSegment:
+    """A segment placed in show time."""
+
+    segment: Segment
+    motion: Motion
+    t_start: float
+    t_end: float
+
+
+@dataclass(frozen=True, slots=True)
+class RobotPlan:
+    """One robot's part of the plan."""
+
+    decl: RobotDecl
+    segments: tuple[PlannedSegment, ...]
+    samples: Samples
+
+    @property
+    def name(self) -> str:
+        """The robot's name."""
+        return self.decl.name
+
+    def state_at(self, times: FloatArray) -> Samples:
+        """Exact state at arbitrary show times (not just the sample grid).
+
+        Used by verification to refine contacts between samples; holds the last pose after the
+        robot's final segment and the initial pose before its first.
+        """
+        return evaluate_robot(self.decl, self.segments, np.asarray(times, dtype=np.float64))
+
+    def segment_at(self, t: float) -> PlannedSegment | None:
+        """The segment active at show time ``t`` (the later one at a boundary), if any."""
+        found: PlannedSegment | None = None
+        for ps in self.segments:
+            if ps.t_start <= t <= ps.t_end:
+                found = ps
+            elif ps.t_start > t:
+                break
+        return found
+
+
+@dataclass(frozen=True, slots=True)
+class PlannedBarrier:
+    """A barrier placed in show time: ``arrivals`` per robot, released at the latest one."""
+
+    barrier: Barrier
+    t: float
+    arrivals: tuple[tuple[str, float], ...]
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The scheduled show."""
+
+    source: str
+    dt: float
+    duration: float
+    scene: Scene
+    robots: tuple[RobotPlan, ...]
+    barriers: tuple[PlannedBarrier, ...]
+    diagnostics: tuple[Diagnostic, ...] = field(default=())
+
+    def robot(self, name: str) -> RobotPlan:
+        """The plan of robot ``name``."""
+        for rp in self.robots:
+            if rp.name == name:
+                return rp
+        raise KeyError(name)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``plan.json`` document (format ``ccr-plan``, version 1)."""
+        scene = self.scene
+        return {
+            "format": PLAN_FORMAT,
+            "version": PLAN_VERSION,
+            "source": self.source,
+            "dt": self.dt,
+            "duration": _r(self.duration),
+            "scene": {
+                "width": scene.width,
+                "depth": scene.depth,
+                "grid": scene.grid,
+                "forbidden_areas": [
+                    {
+                        "name": a.name,
+                        "color": a.color.to_json(),
+                        "x1": a.x1,
+                        "y1": a.y1,
+                        "x2": a.x2,
+                        "y2": a.y2,
+                    }
+                    for a in scene.forbidden_areas
+                ],
+                "reference_points": [
+                    {"color": p.color.to_json(), "x": p.x, "y": p.y}
+                    for p in scene.reference_points
+                ],
+            },
+            "robots": [_robot_json(rp) for rp in self.robots],
+            "barriers": [
+                {
+                    "robots": list(pb.barrier.robots),
+                    "src": _src(pb.barrier.src),
+                    "t": _r(pb.t),
+                    "arrivals": {name: _r(t) for name, t in pb.arrivals},
+                }
+                for pb in self.barriers
+            ],
+        }
+
+    def dumps(self) -> str:
+        """``plan.json`` text: stable key order, no NaN, compact sample arrays."""
+        return json.dumps(self.to_json(), allow_nan=False, separators=(",", ":"))
+
+
+def _r(value: float, digits: int = 6) -> float:
+    """Round for the file: micrometres and microseconds are far below anything physical."""
+    out = round(float(value), digits)
+    return 0.0 if out == 0.0 else out
+
+
+def _arr(values: FloatArray, digits: int = 6) -> list[float]:
+    return [0.0 if v == 0.0 else v for v in np.round(values, digits).tolist()]
+
+
+def _src(src: object) -> dict[str, Any] | None:
+    if src is None:
+        return None
+    return {"file": src.file, "line": src.line}  # type: ignore[attr-defined]
+
+
+def _pose(p: Pose) -> dict[str, float]:
+    return {"x": _r(p.x), "y": _r(p.y), "heading": _r(p.heading % 360.0)}
+
+
+def _robot_json(rp: RobotPlan) -> dict[str, Any]:
+    s = rp.samples
+    return {
+        "name": rp.decl.name,
+        "color": rp.decl.color.to_json(),
+        "initial_pose": _pose(rp.decl.initial_pose),
+        "type": rp.decl.type.to_json(),
+        "segments": [
+            {
+                "kind": ps.segment.kind,
+                "src": _src(ps.segment.src),
+                "t_start": _r(ps.t_start),
+                "t_end": _r(ps.t_end),
+                "start_pose": _pose(ps.segment.start_pose),
+                "end_pose": _pose(ps.segment.end_pose),
+                "direction": ps.segment.direction,
+                "control": ps.segment.control,
+                "length": _r(ps.motion.path.length if ps.motion.path else 0.0),
+            }
+            for ps in rp.segments
+        ],
+        "samples": {
+            "t": _arr(s.t),
+            "x": _arr(s.x),
+            "y": _arr(s.y),
+            "heading": _arr(np.mod(s.heading, 360.0), 4),
+            "v": _arr(s.v),
+            "omega": _arr(s.omega, 4),
+            "curvature": _arr(s.curvature),
+            "wheel_left": _arr(s.wheel_left, 3),
+            "wheel_right": _arr(s.wheel_right, 3),
+        },
+    }
+
+
+def evaluate_robot(
+    decl: RobotDecl, segments: tuple[PlannedSegment, ...], times: FloatArray
+) -> Samples:
+    """The state of one robot at show times ``times`` from its placed motions."""
+    n = times.shape[0]
+    x = np.full(n, decl.initial_pose.x)
+    y = np.full(n, decl.initial_pose.y)
+    h = np.full(n, decl.initial_pose.heading)
+    v = np.zeros(n)
+    k = np.zeros(n)
+    for ps in segments:
+        # Times at or after this segment's start take its state; later segments overwrite.
+        mask = times >= ps.t_start
+        if not mask.any():
+            break
+        local = times[mask] - ps.t_start
+        motion = ps.motion
+        if motion.path is None:
+            end = ps.segment.end_pose
+            x[mask], y[mask], h[mask] = end.x, end.y, end.heading
+            v[mask] = 0.0
+            k[mask] = 0.0
+            continue
+        s_at, sdot = motion.profile.at(local)
+        smp = motion.path.sample(s_at)
+        x[mask], y[mask], h[mask] = smp.x, smp.y, smp.heading
+        after = local > motion.profile.duration
+        signed = sdot * smp.gear
+        signed[after] = 0.0
+        v[mask] = signed
+        k[mask] = smp.curvature
+    rtype = decl.type
+    omega = np.degrees(v * k)
+    half_track = rtype.track_width / 2.0
+    per_m = rtype.wheel_deg_per_metre()
+    wheel_left = v * (1.0 + k * half_track) * per_m
+    wheel_right = v * (1.0 - k * half_track) * per_m
+    return Samples(times, x, y, h, v, omega, k, wheel_left, wheel_right)
+
+
+def sample_times(duration: float, dt: float) -> FloatArray:
+    """The uniform grid 0, dt, 2 dt, ... up to and including the end of the show."""
+    n = int(math.floor(duration / dt + 1e-9)) + 1
+    t = np.arange(n, dtype=np.float64) * dt
+    if t[-1] < duration - 1e-9:
+        t = np.append(t, t[-1] + dt)
+    return t
