@@ -89,6 +89,9 @@ class RobotType:
     footprint: Footprint
     simulated_only: bool = False  # a human performer: simulated and verified, never deployed
     description: str = ""
+    #: Relative timing drift e of this type (each segment takes d(1-e)..d(1+e)); ``None`` means
+    #: the ``--drift`` given on the command line.
+    drift: float | None = None
 
     @property
     def wheel_circumference(self) -> float:
@@ -135,6 +138,7 @@ class RobotType:
                 "offset": self.footprint.offset,
             },
             "simulated_only": self.simulated_only,
+            "drift": self.drift,
         }
 
 
