@@ -1,0 +1,162 @@
+"""Robot footprints as oriented rectangles, vectorised over many poses.
+
+Shared by geometric verification (``ccr.verify.geometry``) and timing verification: every
+function takes arrays of poses (``x``, ``y`` in metres, ``heading`` in compass degrees: north = 0
+= +y, east = 90 = +x, clockwise positive) and returns one result per pose.  The footprint is the
+rectangle of :class:`~ccr.timeline.ir.Footprint`: ``length`` along the heading, ``width`` across
+it, its centre ``offset`` metres ahead of the tracked point.  ``clearance`` (m) inflates the
+rectangle by that much on every side (square corners, so it contains the rounded inflation).
+
+The API is stable: other verification modules import it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from ccr.timeline.ir import RobotType
+
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = [
+    "footprint_aabbs",
+    "footprint_centres",
+    "footprint_corners",
+    "footprint_radius",
+    "rect_separation",
+    "rect_signed_distance",
+]
+
+# Corner signs (along, across) in counter-clockwise order in the (x, y) plane for heading 0:
+# front-left, back-left, back-right, front-right.
+_ALONG = np.array([1.0, -1.0, -1.0, 1.0])
+_ACROSS = np.array([-1.0, -1.0, 1.0, 1.0])
+
+
+def _axes(heading: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Unit forward (fx, fy) and unit right (rx, ry) vectors for compass headings."""
+    h = np.radians(np.asarray(heading, dtype=np.float64))
+    s, c = np.sin(h), np.cos(h)
+    return s, c, c, -s
+
+
+def footprint_centres(
+    rtype: RobotType, x: FloatArray, y: FloatArray, heading: FloatArray
+) -> FloatArray:
+    """Centres of the footprint rectangles, shape (n, 2)."""
+    fx, fy, _, _ = _axes(heading)
+    off = rtype.footprint.offset
+    return np.stack([np.asarray(x) + off * fx, np.asarray(y) + off * fy], axis=-1)
+
+
+def footprint_corners(
+    rtype: RobotType,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    clearance: float = 0.0,
+) -> FloatArray:
+    """Corners of the footprint rectangle at each pose, shape (n, 4, 2), counter-clockwise.
+
+    The order is front-left, back-left, back-right, front-right (as seen by the robot).
+    ``clearance`` inflates the rectangle by that many metres on all four sides.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    y = np.atleast_1d(np.asarray(y, dtype=np.float64))
+    fx, fy, rx, ry = _axes(np.atleast_1d(heading))
+    fp = rtype.footprint
+    half_l = fp.length / 2.0 + clearance
+    half_w = fp.width / 2.0 + clearance
+    cx = x + fp.offset * fx
+    cy = y + fp.offset * fy
+    along = _ALONG[None, :] * half_l
+    across = _ACROSS[None, :] * half_w
+    px = cx[:, None] + along * fx[:, None] + across * rx[:, None]
+    py = cy[:, None] + along * fy[:, None] + across * ry[:, None]
+    return np.stack([px, py], axis=-1)
+
+
+def footprint_radius(rtype: RobotType, clearance: float = 0.0) -> float:
+    """The largest distance (m) from the tracked point to any point of the (inflated) footprint.
+
+    A rotation by ``dtheta`` radians about the tracked point moves no footprint point further
+    than ``footprint_radius * |dtheta|``: verification uses it to bound motion between samples.
+    """
+    fp = rtype.footprint
+    return math.hypot(abs(fp.offset) + fp.length / 2.0 + clearance, fp.width / 2.0 + clearance)
+
+
+def footprint_aabbs(
+    rtype: RobotType,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    clearance: float = 0.0,
+) -> FloatArray:
+    """Axis-aligned bounds of each (inflated) footprint, shape (n, 4): xmin, ymin, xmax, ymax."""
+    c = footprint_corners(rtype, x, y, heading, clearance)
+    return np.concatenate([c.min(axis=1), c.max(axis=1)], axis=-1)
+
+
+def _edge_normals(corners: FloatArray) -> FloatArray:
+    """The two distinct unit edge normals of each rectangle, shape (n, 2, 2)."""
+    e0 = corners[:, 1] - corners[:, 0]
+    e1 = corners[:, 2] - corners[:, 1]
+    n0 = np.stack([-e0[:, 1], e0[:, 0]], -1)
+    n1 = np.stack([-e1[:, 1], e1[:, 0]], -1)
+    normals = np.stack([n0, n1], 1)
+    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
+    return normals / np.where(norm > 0.0, norm, 1.0)
+
+
+def rect_separation(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
+    """The separating-axis gap of rectangle pairs, shape (n,), from corners (n, 4, 2) each.
+
+    The largest gap between the projections of the two rectangles onto any of their four edge
+    normals.  Positive: the rectangles are disjoint and at least that far apart (projection onto
+    a unit vector never increases distances, so it is a lower bound on the true distance).
+    Zero or negative: they overlap (or touch), and minus the value is exactly the penetration
+    depth (the shortest translation that separates them; for convex polygons it is attained on
+    an edge normal).
+    """
+    axes = np.concatenate([_edge_normals(corners_a), _edge_normals(corners_b)], axis=1)
+    pa = np.einsum("nkd,ncd->nkc", axes, corners_a)
+    pb = np.einsum("nkd,ncd->nkc", axes, corners_b)
+    gap = np.maximum(pb.min(-1) - pa.max(-1), pa.min(-1) - pb.max(-1))
+    out: FloatArray = gap.max(axis=1)
+    return out
+
+
+def _point_segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+    """Distances from points p to segments ab, broadcasting over leading axes (last axis = 2)."""
+    ab = b - a
+    denom = np.einsum("...d,...d->...", ab, ab)
+    t = np.einsum("...d,...d->...", p - a, ab) / np.where(denom > 0.0, denom, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    out: FloatArray = np.linalg.norm(p - closest, axis=-1)
+    return out
+
+
+def rect_signed_distance(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
+    """Exact signed distance of rectangle pairs, shape (n,), from corners (n, 4, 2) each.
+
+    Positive: the Euclidean distance between the disjoint rectangles.  Zero or negative: they
+    overlap, and minus the value is the penetration depth (as :func:`rect_separation`).
+    """
+    sep = rect_separation(corners_a, corners_b)
+    # Disjoint convex polygons: the closest pair involves a vertex of one and an edge of the other.
+    a_next = np.roll(corners_a, -1, axis=1)
+    b_next = np.roll(corners_b, -1, axis=1)
+    d_ab = _point_segment_distance(
+        corners_a[:, :, None, :], corners_b[:, None, :, :], b_next[:, None, :, :]
+    )
+    d_ba = _point_segment_distance(
+        corners_b[:, :, None, :], corners_a[:, None, :, :], a_next[:, None, :, :]
+    )
+    dist = np.minimum(d_ab.min(axis=(1, 2)), d_ba.min(axis=(1, 2)))
+    out: FloatArray = np.where(sep > 0.0, dist, sep)
+    return out
