@@ -1,1 +1,6 @@
-"""Path generation and speed profiles: ``optimize(timeline) -> Motions``."""
+"""Path generation and speed profiles.
+
+The stage's entry point is :func:`ccr.optimize.optimize.optimize` (``Timeline -> Motions``).
+This package module stays light: importing a submodule such as ``ccr.optimize.control`` must
+not pull in CasADi.
+"""

@@ -217,34 +217,39 @@ def _robot_json(rp: RobotPlan) -> dict[str, Any]:
 def evaluate_robot(
     decl: RobotDecl, segments: tuple[PlannedSegment, ...], times: FloatArray
 ) -> Samples:
-    """The state of one robot at show times ``times`` from its placed motions."""
+    """The state of one robot at show times ``times`` from its placed motions.
+
+    Each time belongs to the latest segment started at or before it; past a segment's own
+    duration (waiting at a barrier) the robot holds that segment's end pose.
+    """
     n = times.shape[0]
     x = np.full(n, decl.initial_pose.x)
     y = np.full(n, decl.initial_pose.y)
     h = np.full(n, decl.initial_pose.heading)
     v = np.zeros(n)
     k = np.zeros(n)
-    for ps in segments:
-        # Times at or after this segment's start take its state; later segments overwrite.
-        mask = times >= ps.t_start
-        if not mask.any():
-            break
-        local = times[mask] - ps.t_start
-        motion = ps.motion
-        if motion.path is None:
-            end = ps.segment.end_pose
-            x[mask], y[mask], h[mask] = end.x, end.y, end.heading
-            v[mask] = 0.0
-            k[mask] = 0.0
-            continue
-        s_at, sdot = motion.profile.at(local)
-        smp = motion.path.sample(s_at)
-        x[mask], y[mask], h[mask] = smp.x, smp.y, smp.heading
-        after = local > motion.profile.duration
-        signed = sdot * smp.gear
-        signed[after] = 0.0
-        v[mask] = signed
-        k[mask] = smp.curvature
+    if segments:
+        starts = np.array([ps.t_start for ps in segments])
+        owner = np.searchsorted(starts, times, side="right") - 1
+        order = np.argsort(owner, kind="stable")
+        bounds = np.searchsorted(owner[order], np.arange(len(segments) + 1))
+        for i, ps in enumerate(segments):
+            sel = order[bounds[i] : bounds[i + 1]]
+            if sel.size == 0:
+                continue
+            local = times[sel] - ps.t_start
+            motion = ps.motion
+            if motion.path is None:
+                end = ps.segment.end_pose
+                x[sel], y[sel], h[sel] = end.x, end.y, end.heading
+                continue
+            s_at, sdot = motion.profile.at(local)
+            smp = motion.path.sample(s_at)
+            x[sel], y[sel], h[sel] = smp.x, smp.y, smp.heading
+            signed = sdot * smp.gear
+            signed[local > motion.profile.duration] = 0.0
+            v[sel] = signed
+            k[sel] = smp.curvature
     rtype = decl.type
     omega = np.degrees(v * k)
     half_track = rtype.track_width / 2.0
@@ -256,7 +261,7 @@ def evaluate_robot(
 
 def sample_times(duration: float, dt: float) -> FloatArray:
     """The uniform grid 0, dt, 2 dt, ... up to and including the end of the show."""
-    n = int(math.floor(duration / dt + 1e-9)) + 1
+    n = math.floor(duration / dt + 1e-9) + 1
     t = np.arange(n, dtype=np.float64) * dt
     if t[-1] < duration - 1e-9:
         t = np.append(t, t[-1] + dt)

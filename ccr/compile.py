@@ -1,0 +1,76 @@
+"""The whole compiler as one call: script file -> Script -> Timeline -> Motions -> Plan."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from ccr.diagnostics import CCRError, Diagnostic
+from ccr.frontend.runner import run_script, run_source
+from ccr.optimize.cache import PathCache
+from ccr.optimize.optimize import Motions, optimize
+from ccr.progress import Progress
+from ccr.timeline.ir import Script
+from ccr.timeline.lower import lower
+from ccr.timeline.plan import DEFAULT_DT, Plan
+from ccr.timeline.schedule import schedule
+from ccr.timeline.timeline import Timeline
+
+
+@dataclass(frozen=True)
+class CompileResult:
+    """Everything a compilation produced, stage by stage."""
+
+    script: Script
+    timeline: Timeline
+    motions: Motions
+    plan: Plan
+
+    @property
+    def diagnostics(self) -> tuple[Diagnostic, ...]:
+        """Warnings from every stage so far (errors stop compilation with CCRError)."""
+        return self.plan.diagnostics
+
+
+def compile_script(
+    script: Script,
+    dt: float = DEFAULT_DT,
+    cache: PathCache | None = None,
+    progress: Progress | None = None,
+) -> CompileResult:
+    """Lower, optimise and schedule a recorded script.
+
+    Raises :class:`CCRError` when a stage finds an error (for example a circle tighter than the
+    robot can drive); warnings travel on ``plan.diagnostics``.
+    """
+    timeline = lower(script)
+    motions = optimize(timeline, cache=cache, progress=progress)
+    diagnostics: list[Diagnostic] = [d for d in script.warnings if isinstance(d, Diagnostic)]
+    diagnostics.extend(motions.diagnostics)
+    errors = [d for d in diagnostics if d.severity == "error"]
+    if errors:
+        raise CCRError(sorted(diagnostics, key=_order))
+    plan = schedule(timeline, motions.by_robot, dt=dt, diagnostics=sorted(diagnostics, key=_order))
+    return CompileResult(script, timeline, motions, plan)
+
+
+def compile_file(
+    path: str | os.PathLike[str],
+    dt: float = DEFAULT_DT,
+    cache_dir: str | os.PathLike[str] | None = None,
+    progress: Progress | None = None,
+) -> CompileResult:
+    """Compile the script file at ``path``; ``cache_dir`` keeps path fits between runs."""
+    cache = PathCache(Path(cache_dir)) if cache_dir is not None else None
+    return compile_script(run_script(path), dt=dt, cache=cache, progress=progress)
+
+
+def compile_source(source: str, filename: str = "<script>", dt: float = DEFAULT_DT) -> CompileResult:
+    """Compile CCRScript given as text (tests, notebooks)."""
+    return compile_script(run_source(source, filename), dt=dt)
+
+
+def _order(d: Diagnostic) -> tuple[str, int, float]:
+    loc = d.src[0] if d.src else None
+    return (loc.file if loc else "", loc.line if loc else 0, d.t_start or 0.0)

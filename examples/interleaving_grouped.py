@@ -1,0 +1,14 @@
+"""The same show as interleaving.py with each robot's instructions grouped: the same plan."""
+from ccr import *
+
+scene(width=10, depth=5)
+
+nille = robot("Nille", color(255, 128, 128))
+frederik = robot("Frederik", color(128, 128, 255))
+
+initialPose(nille, hsw / 2, 0, north)
+moveTo(nille, hsw / 2, 3, north)
+moveTo(nille, hsw / 2 + 2, 3, east)
+initialPose(frederik, -hsw / 2, 0, north)
+moveTo(frederik, -hsw / 2, 3, north)
+moveTo(frederik, -hsw / 2 + 2, 3, east)
