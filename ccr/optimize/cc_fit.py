@@ -1,14 +1,316 @@
-"""Continuous-curvature path fit (CasADi); placeholder that returns the warm start."""
+"""Continuous-curvature path fit with CasADi/IPOPT, warm-started from Dubins / Reeds-Shepp.
+
+Formulation (hybrid curvature, HC: curvature continuous while moving, free where the robot
+stands still).  The warm start's word (e.g. ``L+ S+ R+ | L-``) fixes the gear phases and the
+order of arcs and lines.  Each phase is a sequence of *intervals* in arc length: one per arc or
+line of the word, plus a transition interval between two consecutive parts of different
+curvature.  The control ``sigma = dk/ds`` is piecewise constant: 0 on the word's arcs and lines,
+``+-sigma_max`` on transitions (the sign from the warm start) -- the bang-bang structure of
+bounded-sigma optimal paths (Fraichard & Scheuer's clothoid turns).  The decision variables are
+the interval lengths ``l_j >= 0`` (the switching points of sigma, so a transition may end early,
+at any curvature, or vanish) and the curvature at the start of each phase (free: the robot
+stands there, at the start or at a cusp).  The state ``(x, y, theta, k)`` evolves as
+
+    dx/ds = g cos(theta),  dy/ds = g sin(theta),  dtheta/ds = -g k,  dk/ds = sigma_j
+
+(math frame, CCR curvature: positive clockwise), so the result is exactly a sequence of
+:class:`~ccr.optimize.path.PathPiece` (lines, arcs, clothoids).  Constraints: the end pose
+(heading with the warm start's winding) and ``|k| <= k_max`` at every interval end (k is linear
+in between).  The objective is the total length.  Fixing sigma's magnitude (rather than leaving
+it free in ``[-sigma_max, sigma_max]`` with a ``sigma^2`` regulariser) keeps the NLP small and
+well conditioned: with free sigma, IPOPT failed on a third of the forward moves.
+
+Positions are integrated inside the NLP by Gauss-Legendre quadrature on equal sub-intervals of
+each interval (heading is quadratic in s, so this converges spectrally); the emitted pieces are
+checked against the exact end pose with :meth:`Path.sample` by the caller.
+
+One NLP (``nlpsol`` with ``expand=True``) is built per interval pattern and reused: the bounds
+and the target are call-time data, so types and moves with the same pattern share the solver.
+"""
 
 from __future__ import annotations
 
-from ccr.optimize.path import PathPiece
-from ccr.optimize.steering import shortest_word
+import math
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ccr.optimize.path import Path, PathPiece
+from ccr.optimize.steering import Word, dubins_words, integrate_parts, reeds_shepp_words
+from ccr.timeline.ir import Gear, Pose
+
+#: Sub-intervals and Gauss-Legendre nodes per interval for the position integral.
+_SUB = 6
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(4)
+_GL_X = (_GL_X + 1.0) / 2.0
+_GL_W = _GL_W / 2.0
+#: The NLP sees bounds shrunk by this factor so that solver tolerances never overshoot them.
+_MARGIN = 1e-7
+#: Warm-start candidates tried before giving up (shortest first), and how much longer than the
+#: shortest a candidate word may be to be worth a try.
+_MAX_CANDIDATES = 4
+_CANDIDATE_SLACK = 1.15
+#: A fit is accepted only if its emitted pieces end this close to the target (m, rad).
+_ACCEPT_POS = 1e-4
+_ACCEPT_YAW = math.radians(0.01)
+
+
+@dataclass(frozen=True, slots=True)
+class _Interval:
+    gear: Gear
+    phase: int
+    transition: bool
+
+
+def _structure(word: Word) -> tuple[list[_Interval], list[tuple[float, float, float]]]:
+    """Intervals of the word and their warm start (length, sigma, curvature at start)."""
+    parts = [p for p in word.parts if p[1] > 1e-9]
+    merged: list[tuple[Gear, float, float]] = []
+    for g, ln, k in parts:
+        if merged and merged[-1][0] == g and abs(merged[-1][2] - k) < 1e-12:
+            merged[-1] = (g, merged[-1][1] + ln, k)
+        else:
+            merged.append((g, ln, k))
+    intervals: list[_Interval] = []
+    guess: list[tuple[float, float, float]] = []
+    phase = -1
+    prev: tuple[Gear, float, float] | None = None
+    for g, ln, k in merged:
+        if prev is None or prev[0] != g:
+            phase += 1
+        elif prev is not None:
+            intervals.append(_Interval(g, phase, True))
+            guess.append((0.0, 0.0, prev[2]))  # length and sigma filled in by _warm
+        intervals.append(_Interval(g, phase, False))
+        guess.append((ln, 0.0, k))
+        prev = (g, ln, k)
+    return intervals, guess
+
+
+def _warm(
+    intervals: list[_Interval], guess: list[tuple[float, float, float]], s_max: float
+) -> tuple[list[float], list[float], list[float]]:
+    """Lengths, sigmas and phase-start curvatures of the warm start.
+
+    Each transition ramps at full rate and is centred on the corner it smooths: it borrows half
+    its length from the part before and half from the part after.
+    """
+    lengths = [g[0] for g in guess]
+    sigmas = [0.0] * len(guess)
+    for j, iv in enumerate(intervals):
+        if not iv.transition:
+            continue
+        k_from, k_to = guess[j - 1][2], guess[j + 1][2]
+        rate = s_max * (1.0 - _MARGIN)
+        ln = abs(k_to - k_from) / rate
+        lengths[j] = ln
+        sigmas[j] = math.copysign(rate, k_to - k_from)
+        lengths[j - 1] = max(0.0, lengths[j - 1] - ln / 2.0)
+        lengths[j + 1] = max(0.0, lengths[j + 1] - ln / 2.0)
+    kappas = []
+    for j, iv in enumerate(intervals):
+        if j == 0 or intervals[j - 1].phase != iv.phase:
+            kappas.append(guess[j][2])
+    return lengths, sigmas, kappas
+
+
+class _Solver:
+    """An IPOPT problem for one interval pattern (built once, called per move)."""
+
+    def __init__(self, intervals: list[_Interval]) -> None:
+        import casadi as ca
+
+        self.intervals = intervals
+        n = len(intervals)
+        n_phases = intervals[-1].phase + 1
+        ell = ca.SX.sym("l", n)
+        kap = ca.SX.sym("kappa", n_phases)
+        # Call-time data: the target (x, y, yaw with the warm start's winding) and the curvature
+        # rate of every interval (0 on arcs and lines, +-sigma_max on transitions).
+        par = ca.SX.sym("p", 3 + n)
+        sig = par[3:]
+        x = ca.SX(0.0)
+        y = ca.SX(0.0)
+        th = ca.SX(0.0)
+        k = kap[0]
+        k_ends = []
+        for j, iv in enumerate(intervals):
+            if j > 0 and intervals[j - 1].phase != iv.phase:
+                k = kap[iv.phase]  # a cusp: the robot stands, the curvature is free
+            g = float(iv.gear)
+            h = ell[j] / _SUB
+            for m in range(_SUB):
+                for xi, wi in zip(_GL_X, _GL_W, strict=True):
+                    u = (m + float(xi)) * h
+                    th_u = th - g * (k * u + 0.5 * sig[j] * u * u)
+                    x = x + g * float(wi) * h * ca.cos(th_u)
+                    y = y + g * float(wi) * h * ca.sin(th_u)
+            th = th - g * (k * ell[j] + 0.5 * sig[j] * ell[j] * ell[j])
+            k = k + sig[j] * ell[j]
+            k_ends.append(k)
+        z = ca.vertcat(ell, kap)
+        f = ca.sum1(ell)
+        gexpr = ca.vertcat(x - par[0], y - par[1], th - par[2], *k_ends)
+        opts: dict[str, Any] = {
+            "expand": True,
+            "print_time": False,
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "tol": 1e-10,
+                "constr_viol_tol": 1e-10,
+                "acceptable_tol": 1e-7,
+                "max_iter": 150,
+                "bound_relax_factor": 0.0,
+                "mu_strategy": "adaptive",
+            },
+        }
+        self.nlp = ca.nlpsol("cc_fit", "ipopt", {"x": z, "p": par, "f": f, "g": gexpr}, opts)
+        self.n = n
+        self.n_phases = n_phases
+
+    def solve(
+        self,
+        target: tuple[float, float, float],
+        warm: tuple[list[float], list[float], list[float]],
+        k_max: float,
+    ) -> tuple[list[float], list[float], list[float]] | None:
+        """Lengths, sigmas and phase-start curvatures, or ``None`` if IPOPT did not converge."""
+        n, npk = self.n, self.n_phases
+        kb = k_max * (1.0 - _MARGIN)
+        z0 = np.concatenate([warm[0], np.clip(warm[2], -kb, kb)])
+        lbx = np.concatenate([np.zeros(n), np.full(npk, -kb)])
+        ubx = np.concatenate([np.full(n, np.inf), np.full(npk, kb)])
+        lbg = np.concatenate([np.zeros(3), np.full(n, -kb)])
+        ubg = np.concatenate([np.zeros(3), np.full(n, kb)])
+        par = np.concatenate([np.array(target), warm[1]])
+        with _quiet():
+            sol = self.nlp(x0=z0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        status = self.nlp.stats().get("return_status", "")
+        if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            return None
+        zs = np.asarray(sol["x"]).ravel()
+        return list(zs[:n]), list(warm[1]), list(zs[n:])
+
+
+_SOLVERS: dict[tuple[tuple[int, int, bool], ...], _Solver] = {}
+
+
+def _solver(intervals: list[_Interval]) -> _Solver:
+    key = tuple((iv.gear, iv.phase, iv.transition) for iv in intervals)
+    solver = _SOLVERS.get(key)
+    if solver is None:
+        solver = _Solver(intervals)
+        _SOLVERS[key] = solver
+    return solver
+
+
+@contextmanager
+def _quiet() -> Iterator[None]:
+    """Silence IPOPT's C-level banner, which ``print_level 0`` does not cover."""
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _pieces(
+    intervals: list[_Interval],
+    sol: tuple[list[float], list[float], list[float]],
+    k_max: float,
+) -> tuple[PathPiece, ...]:
+    lengths, sigmas, kappas = sol
+    out: list[PathPiece] = []
+    k = kappas[0]
+    for j, iv in enumerate(intervals):
+        if j > 0 and intervals[j - 1].phase != iv.phase:
+            k = kappas[iv.phase]
+        ln = max(0.0, lengths[j])
+        k1 = k + sigmas[j] * ln
+        if ln > 1e-9:
+            # Clip solver noise (< 1e-9) so a grid check never sees |k| a hair above k_max.
+            out.append(
+                PathPiece(iv.gear, ln, float(np.clip(k, -k_max, k_max)), float(np.clip(k1, -k_max, k_max)))
+            )
+        k = k1
+    return tuple(out) or (PathPiece(1, 0.0, 0.0, 0.0),)
+
+
+def _end_in_start_frame(pieces: tuple[PathPiece, ...]) -> tuple[float, float, float]:
+    """End of ``pieces`` from the origin facing +x, evaluated by :meth:`Path.sample`."""
+    # Start frame facing +x is compass heading 90 at the origin.
+    path = Path(Pose(0.0, 0.0, 90.0), pieces)
+    smp = path.sample(np.array([path.length]))
+    return float(smp.x[0]), float(smp.y[0]), math.radians(90.0 - float(smp.heading[0]))
+
+
+def candidate_words(rel: tuple[float, float, float], mode: str, radius: float) -> list[Word]:
+    """Warm-start candidates for a move, shortest first."""
+    if mode == "smart":
+        words = reeds_shepp_words(rel, radius)
+    else:
+        words = dubins_words(rel, radius, 1 if mode == "forward" else -1)
+    if not words:
+        return []
+    best = words[0].length
+    return [w for w in words if w.length <= best * _CANDIDATE_SLACK + 1e-9][:_MAX_CANDIDATES]
+
+
+def fit_word(
+    rel: tuple[float, float, float], word: Word, k_max: float, s_max: float
+) -> tuple[PathPiece, ...] | None:
+    """Fit one warm-start word; ``None`` if IPOPT fails or the result misses the target."""
+    intervals, guess = _structure(word)
+    if not intervals:
+        return None
+    warm = _warm(intervals, guess, s_max)
+    yaw_end = integrate_parts(word.parts)[2]
+    sol = _solver(intervals).solve((rel[0], rel[1], yaw_end), warm, k_max)
+    if sol is None:
+        return None
+    pieces = _pieces(intervals, sol, k_max)
+    ex, ey, eyaw = _end_in_start_frame(pieces)
+    if math.hypot(ex - rel[0], ey - rel[1]) > _ACCEPT_POS or abs(eyaw - yaw_end) > _ACCEPT_YAW:
+        return None
+    return pieces
 
 
 def fit_continuous(
     rel: tuple[float, float, float], mode: str, k_max: float, s_max: float
 ) -> tuple[PathPiece, ...] | None:
-    """The fitted pieces in the start frame, or ``None`` if the fit failed."""
-    del s_max
-    return shortest_word(rel, 1.0 / k_max, mode).pieces()
+    """The shortest continuous-curvature fit over the warm-start candidates, or ``None``.
+
+    ``rel`` is the target in the start frame (ahead m, left m, yaw rad counter-clockwise).
+    Candidates are tried shortest first; once one fits, only candidates whose Dubins /
+    Reeds-Shepp length could still beat it are tried.
+    """
+    best: tuple[PathPiece, ...] | None = None
+    best_len = math.inf
+    for word in candidate_words(rel, mode, 1.0 / k_max):
+        if word.length >= best_len:
+            break
+        pieces = fit_word(rel, word, k_max, s_max)
+        if pieces is not None:
+            length = float(sum(p.length for p in pieces))
+            if length < best_len:
+                best, best_len = pieces, length
+            # The first success is almost always the best: stop unless it is clearly poor.
+            if length <= word.length * 1.02:
+                break
+    return best
