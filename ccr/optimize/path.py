@@ -143,11 +143,13 @@ def _integrate_piece(
     g = float(piece.gear)
     h = h0 + piece.heading_offset(u)
     if piece.k_start == piece.k_end:
-        k = piece.k_start
-        if abs(k) < 1e-12:
-            return x0 + g * u * math.sin(h0), y0 + g * u * math.cos(h0), h
-        # dx/ds = g sin h, dh/ds = g k  =>  x = x0 + (cos h0 - cos h) / k, likewise for y.
-        return x0 + (math.cos(h0) - np.cos(h)) / k, y0 + (np.sin(h) - math.sin(h0)) / k, h
+        # dx/ds = g sin h, dh/ds = g k  =>  x = x0 + (cos h0 - cos h) / k, likewise for y, written
+        # as chord * sinc so that it stays exact as k -> 0 (the quotient form loses all precision
+        # for |k| ~ 1e-12, which a fit's near-zero curvature can produce).
+        half = 0.5 * (h - h0)
+        chord = g * u * np.sinc(half / math.pi)
+        mid = h0 + half
+        return x0 + chord * np.sin(mid), y0 + chord * np.cos(mid), h
     # Clothoid: cumulative Gauss-Legendre over cells, then the remainder of each query's cell.
     n_cells = max(1, math.ceil(piece.length / _CELL))
     edges = np.linspace(0.0, piece.length, n_cells + 1)
