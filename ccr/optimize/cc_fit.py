@@ -93,12 +93,16 @@ def _structure(word: Word) -> tuple[list[_Interval], list[tuple[float, float, fl
 
 
 def _warm(
-    intervals: list[_Interval], guess: list[tuple[float, float, float]], s_max: float
+    intervals: list[_Interval],
+    guess: list[tuple[float, float, float]],
+    s_max: float,
+    borrow: bool = True,
 ) -> tuple[list[float], list[float], list[float]]:
     """Lengths, sigmas and phase-start curvatures of the warm start.
 
-    Each transition ramps at full rate and is centred on the corner it smooths: it borrows half
-    its length from the part before and half from the part after.
+    Each transition ramps at full rate.  With ``borrow`` it is centred on the corner it smooths,
+    taking half its length from the part before and half from the part after (but never more
+    than half of a part: a length starting on its bound 0 stalls IPOPT).
     """
     lengths = [g[0] for g in guess]
     sigmas = [0.0] * len(guess)
@@ -110,8 +114,9 @@ def _warm(
         ln = abs(k_to - k_from) / rate
         lengths[j] = ln
         sigmas[j] = math.copysign(rate, k_to - k_from)
-        lengths[j - 1] = max(0.0, lengths[j - 1] - ln / 2.0)
-        lengths[j + 1] = max(0.0, lengths[j + 1] - ln / 2.0)
+        if borrow:
+            lengths[j - 1] -= min(ln / 2.0, guess[j - 1][0] / 2.0)
+            lengths[j + 1] -= min(ln / 2.0, guess[j + 1][0] / 2.0)
     kappas = []
     for j, iv in enumerate(intervals):
         if j == 0 or intervals[j - 1].phase != iv.phase:
@@ -279,16 +284,22 @@ def fit_word(
     intervals, guess = _structure(word)
     if not intervals:
         return None
-    warm = _warm(intervals, guess, s_max)
     yaw_end = integrate_parts(word.parts)[2]
-    sol = _solver(intervals).solve((rel[0], rel[1], yaw_end), warm, k_max)
-    if sol is None:
-        return None
-    pieces = _pieces(intervals, sol, k_max)
-    ex, ey, eyaw = _end_in_start_frame(pieces)
-    if math.hypot(ex - rel[0], ey - rel[1]) > _ACCEPT_POS or abs(eyaw - yaw_end) > _ACCEPT_YAW:
-        return None
-    return pieces
+    solver = _solver(intervals)
+    # Warm starts tried in turn: corners smoothed symmetrically; the word's parts kept whole;
+    # and the latter with the phases starting straight (IPOPT stalls now and then on a start
+    # where many bounds are active at once).
+    for borrow, straight in ((True, False), (False, False), (False, True)):
+        lengths, sigmas, kappas = _warm(intervals, guess, s_max, borrow)
+        warm = (lengths, sigmas, [0.0] * len(kappas) if straight else kappas)
+        sol = solver.solve((rel[0], rel[1], yaw_end), warm, k_max)
+        if sol is None:
+            continue
+        pieces = _pieces(intervals, sol, k_max)
+        ex, ey, eyaw = _end_in_start_frame(pieces)
+        if math.hypot(ex - rel[0], ey - rel[1]) <= _ACCEPT_POS and abs(eyaw - yaw_end) <= _ACCEPT_YAW:
+            return pieces
+    return None
 
 
 def fit_continuous(

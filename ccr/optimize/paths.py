@@ -144,12 +144,12 @@ def _fit_relative(
     rel: tuple[float, float, float], mode: str, k_max: float, s_max: float
 ) -> CachedFit:
     """Fit a move given in the start frame; never fails (falls back and says so)."""
-    word = shortest_word(rel, 1.0 / k_max, mode)
     from ccr.optimize import cc_fit  # lazily: CasADi is heavy to import
 
     result = cc_fit.fit_continuous(rel, mode, k_max, s_max)
     if result is not None:
         return CachedFit(result)
+    word = shortest_word(rel, 1.0 / k_max, mode)
     return CachedFit(
         word.pieces(),
         (
