@@ -436,7 +436,7 @@ def forbiddenArea(name: object, col: object, x1: object, y1: object, x2: object,
     if coords[0] == coords[2] or coords[1] == coords[3]:
         raise _fail("forbiddenArea: the two corners must differ in both x and y (the area would be empty)")
     src: SrcLoc | None = user_srcloc()
-    rec.forbidden_areas.append(ForbiddenArea(name, col, *coords, src=src))
+    rec.forbidden_areas.append(ForbiddenArea(name, col, coords[0], coords[1], coords[2], coords[3], src=src))
 
 
 forward = FORWARD

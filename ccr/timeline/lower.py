@@ -77,7 +77,7 @@ def lower(script: Script) -> Timeline:
                 speed=event.speed,
                 control=event.control,
             )
-            node = ("seg", name, seg.index)
+            node: tuple[object, ...] = ("seg", name, seg.index)
             graph.add_node(node, segment=seg, robot=name)
             graph.add_edge(last_node[name], node)
             last_node[name] = node
