@@ -1,0 +1,163 @@
+"""Control strings: parsing, normalisation and their meaning as data.
+
+A control string such as ``"++__++____----"`` shapes the speed of one move.  This module only
+decides *what* a string asks for (see ``docs/control-strings.md`` for the full interpretation
+with plots); :mod:`ccr.optimize.profiles` turns that into a speed profile within the robot's
+physical limits.
+
+The interpretation in brief:
+
+* A string of n characters divides the *cruise* of the move into n intervals of equal time.
+  The start ramp (from standstill, or from the previous move's speed) comes before the first
+  interval and the end ramp (to standstill, or to the hand-over speed) after the last.
+* The speed between the ramps moves over a ladder of levels: level 0 is the move's standard
+  speed (its ``maxSpeed`` setting), and level l is ``standard * SPEED_STEP ** l``.  A ``+``
+  climbs one level during its interval (smoothly, over the whole interval), a ``-`` descends one
+  level, every other character holds.  Levels above what the robot can drive on the path are
+  clamped, with a ``limit`` warning.
+* A leading ``!`` makes the start ramp use the physical maximum acceleration; a trailing ``!``
+  makes the end ramp brake as hard as the robot can, as late as possible.  An inner ``!`` brakes
+  to a standstill as hard as possible in the middle of its interval and starts again at once,
+  back to the level it had (a "jump").
+* A leading ``=`` starts at the previous move's final speed (no start ramp from standstill); a
+  trailing ``=`` hands the speed over to the next move instead of stopping.  Both ends of a
+  hand-over must say ``=``; otherwise the ``=`` is ignored and the move starts or stops normally.
+* Apart from these roles the first and last characters are ordinary intervals (they hold).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+#: Speed ratio between neighbouring levels: each ``+`` makes the robot 25 % faster, each ``-``
+#: divides its speed by 1.25.  A ratio (rather than a fixed step in m/s) means that ``"++--"``
+#: returns exactly to the standard speed, the speed never reaches zero however many ``-`` follow,
+#: and a string reads the same whatever the robot's standard speed.
+SPEED_STEP = 1.25
+
+StartMode = Literal["normal", "hard", "carry"]
+EndMode = Literal["normal", "hard", "handover"]
+IntervalKind = Literal["rise", "fall", "hold", "jump"]
+
+_KIND_OF = {"+": "rise", "-": "fall"}
+
+
+def normalize_control(raw: object) -> str:
+    """The normalised form of a control string, or ``ValueError`` with a sentence saying why not.
+
+    ``"!"`` becomes ``"!!"`` and ``"="`` becomes ``"=="``, as the reference prescribes; every
+    other string is returned unchanged.  Any printable character is allowed (all but ``+ - ! =``
+    mean "hold").
+    """
+    if not isinstance(raw, str):
+        raise ValueError(
+            f'a control string must be text such as "++__--", not {type(raw).__name__} {raw!r}'
+        )
+    if raw == "":
+        raise ValueError(
+            'a control string needs at least one character, e.g. "++__--"; leave it out for a normal move'
+        )
+    bad = [c for c in raw if not c.isprintable()]
+    if bad:
+        raise ValueError(
+            f"control string {raw!r} contains the unprintable character {bad[0]!r}; use only "
+            "visible characters such as + - ! = _"
+        )
+    if raw in ("!", "="):
+        return raw * 2
+    return raw
+
+
+@dataclass(frozen=True, slots=True)
+class ControlPlan:
+    """What a (normalised) control string asks for, as data.
+
+    ``intervals`` has one kind per character; ``levels[i]`` is the speed level at the end of
+    interval i (the level before the first interval is 0).  An unshaped move (no string) has no
+    intervals and normal start and end.
+    """
+
+    text: str | None
+    start: StartMode
+    end: EndMode
+    intervals: tuple[IntervalKind, ...]
+
+    @property
+    def levels(self) -> tuple[int, ...]:
+        """The level after each interval (0 = the move's standard speed)."""
+        out: list[int] = []
+        level = 0
+        for kind in self.intervals:
+            level += 1 if kind == "rise" else -1 if kind == "fall" else 0
+            out.append(level)
+        return tuple(out)
+
+    @property
+    def shapeless(self) -> bool:
+        """True when the intervals only hold: the string sets no more than the ends' behaviour.
+
+        Such a move is driven time-optimally between its ends (a held speed is all the
+        intervals ask for), like a move without a string.
+        """
+        return all(kind == "hold" for kind in self.intervals)
+
+    def split(self, lengths: Sequence[float]) -> list[ControlPlan]:
+        """Distribute the intervals over gear phases in proportion to their lengths.
+
+        A path with cusps stops between phases; each phase gets a contiguous part of the string
+        (largest-remainder rounding), the start behaviour goes to the first phase, the end
+        behaviour to the last, and the ends at a cusp are normal.
+        """
+        if len(lengths) <= 1:
+            return [self]
+        n = len(self.intervals)
+        total = float(sum(lengths)) or 1.0
+        quotas = [n * length / total for length in lengths]
+        counts = [int(q) for q in quotas]
+        # Hand the remaining characters to the largest remainders; ties go to the earlier phase.
+        order = sorted(range(len(lengths)), key=lambda i: (-(quotas[i] - counts[i]), i))
+        for i in order[: n - sum(counts)]:
+            counts[i] += 1
+        plans: list[ControlPlan] = []
+        pos = 0
+        for i, count in enumerate(counts):
+            start: StartMode = self.start if i == 0 else "normal"
+            end: EndMode = self.end if i == len(counts) - 1 else "normal"
+            plans.append(ControlPlan(self.text, start, end, self.intervals[pos : pos + count]))
+            pos += count
+        return plans
+
+
+UNSHAPED = ControlPlan(None, "normal", "normal", ())
+
+
+def parse_control(control: str | None) -> ControlPlan:
+    """Interpret a control string (normalised or raw) as a :class:`ControlPlan`.
+
+    ``None`` is the unshaped move.  Raises ``ValueError`` like :func:`normalize_control`.
+    """
+    if control is None:
+        return UNSHAPED
+    text = normalize_control(control)
+    n = len(text)
+    kinds: list[IntervalKind] = []
+    for i, c in enumerate(text):
+        if c == "!" and 0 < i < n - 1:
+            kinds.append("jump")
+        else:
+            kinds.append(_KIND_OF.get(c, "hold"))  # type: ignore[arg-type]
+    start: StartMode = "hard" if text[0] == "!" else "carry" if text[0] == "=" else "normal"
+    end: EndMode = "hard" if text[-1] == "!" else "handover" if text[-1] == "=" else "normal"
+    return ControlPlan(text, start, end, tuple(kinds))
+
+
+def starts_with_carry(control: str | None) -> bool:
+    """True when the move asks to start at the previous move's speed (a leading ``=``)."""
+    return parse_control(control).start == "carry"
+
+
+def ends_with_handover(control: str | None) -> bool:
+    """True when the move asks to end without decelerating (a trailing ``=``)."""
+    return parse_control(control).end == "handover"
