@@ -1,0 +1,215 @@
+"""Difference-bound matrices (Bengtsson & Yi, "Timed Automata: Semantics, Algorithms and Tools", 2004).
+
+A DBM over clocks ``x_1 .. x_n`` (with ``x_0 = 0`` as the reference) stores in entry ``(i, j)`` an
+upper bound on ``x_i - x_j``: a value ``c`` (``inf`` for none) and whether it is strict (``<``)
+or not (``<=``).  Bounds are kept as two numpy arrays (values and a strictness mask) so that the
+operations are vectorised: closure is Floyd-Warshall with ``k`` outermost, a single new constraint
+is folded in with the O(n^2) update of the same paper.
+
+Times are floats (seconds).  Sums of the constants of a CCR show are exact enough that a tolerance
+of :data:`EPS` decides ties: two bounds closer than ``EPS`` are equal, and a bound counts as tighter
+only when it is so by more than ``EPS`` or by strictness.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+__all__ = ["DBM", "EPS", "INF", "close", "less_bound"]
+
+#: Ties between float bounds closer than this (s) count as equal.
+EPS = 1e-9
+INF = float("inf")
+
+
+def less_bound(
+    va: FloatArray | float, sa: BoolArray | bool, vb: FloatArray | float, sb: BoolArray | bool
+) -> BoolArray:
+    """Whether bound ``(va, sa)`` is strictly tighter than ``(vb, sb)`` (elementwise)."""
+    va_ = np.asarray(va)
+    vb_ = np.asarray(vb)
+    # inf - inf is nan (compares False): two infinite bounds are equal and never tighter.
+    with np.errstate(invalid="ignore"):
+        tie = np.abs(va_ - vb_) <= EPS
+        out: BoolArray = (va_ < vb_ - EPS) | (tie & np.asarray(sa) & ~np.asarray(sb))
+    return out
+
+
+def close(v: FloatArray, s: BoolArray) -> bool:
+    """Floyd-Warshall closure in place (k outermost); ``False`` if the system is inconsistent.
+
+    After it, every entry is the tightest bound implied by the others (the canonical form); the
+    system is empty iff some diagonal entry is below ``(0, <=)``.
+    """
+    n = v.shape[0]
+    for k in range(n):
+        cv = v[:, k : k + 1] + v[k : k + 1, :]
+        cs = s[:, k : k + 1] | s[k : k + 1, :]
+        better = less_bound(cv, cs, v, s)
+        if better.any():
+            v[better] = cv[better]
+            s[better] = cs[better]
+        d = np.diagonal(v)
+        if (d < -EPS).any() or ((np.abs(d) <= EPS) & np.diagonal(s)).any():
+            return False
+    return True
+
+
+class DBM:
+    """A zone over ``n`` clocks (index 0 is the constant 0), kept canonical by every operation.
+
+    ``empty`` is set once an operation finds the zone empty; the arrays are then meaningless.
+    """
+
+    __slots__ = ("empty", "s", "v")
+
+    def __init__(self, v: FloatArray, s: BoolArray, empty: bool = False) -> None:
+        self.v = v
+        self.s = s
+        self.empty = empty
+
+    # --- construction -------------------------------------------------------------------------
+
+    @classmethod
+    def zero(cls, n_clocks: int) -> DBM:
+        """The zone where every clock is 0 (``n_clocks`` real clocks plus the reference)."""
+        n = n_clocks + 1
+        return cls(np.zeros((n, n)), np.zeros((n, n), dtype=np.bool_))
+
+    @classmethod
+    def universe(cls, n_clocks: int) -> DBM:
+        """All non-negative valuations."""
+        n = n_clocks + 1
+        v = np.full((n, n), INF)
+        v[0, :] = 0.0
+        np.fill_diagonal(v, 0.0)
+        return cls(v, np.zeros((n, n), dtype=np.bool_))
+
+    def copy(self) -> DBM:
+        """An independent copy."""
+        return DBM(self.v.copy(), self.s.copy(), self.empty)
+
+    @property
+    def dim(self) -> int:
+        """Number of rows (clocks + 1)."""
+        return int(self.v.shape[0])
+
+    # --- operations ---------------------------------------------------------------------------
+
+    def canonicalize(self) -> DBM:
+        """Close in place (Floyd-Warshall); marks the zone empty if inconsistent."""
+        if not self.empty and not close(self.v, self.s):
+            self.empty = True
+        return self
+
+    def is_empty(self) -> bool:
+        """Emptiness: set by the operations that can make a canonical zone empty."""
+        return self.empty
+
+    def up(self) -> DBM:
+        """Delay (the future): drop every upper bound ``x_i - x_0``; canonical stays canonical."""
+        if not self.empty:
+            self.v[1:, 0] = INF
+            self.s[1:, 0] = False
+        return self
+
+    def constrain(self, i: int, j: int, c: float, strict: bool = False) -> DBM:
+        """Intersect with ``x_i - x_j <= c`` (``<`` if ``strict``) and re-close in O(n^2)."""
+        if self.empty:
+            return self
+        v, s = self.v, self.s
+        if not bool(less_bound(c, strict, v[i, j], s[i, j])):
+            return self
+        # Negative cycle through the new edge: x_j - x_i bound plus the new one below (0, <=).
+        tot = v[j, i] + c
+        if tot < -EPS or (abs(tot) <= EPS and (s[j, i] or strict)):
+            self.empty = True
+            return self
+        v[i, j] = c
+        s[i, j] = strict
+        # Every shortest path that improves goes x -> i -> j -> y through the new edge.
+        cv = v[:, i : i + 1] + c + v[j : j + 1, :]
+        cs = s[:, i : i + 1] | strict | s[j : j + 1, :]
+        better = less_bound(cv, cs, v, s)
+        v[better] = cv[better]
+        s[better] = cs[better]
+        return self
+
+    def reset(self, x: int, value: float = 0.0) -> DBM:
+        """``x := value``: clock ``x`` takes the reference's bounds shifted by ``value``."""
+        if self.empty:
+            return self
+        v, s = self.v, self.s
+        v[x, :] = value + v[0, :]
+        s[x, :] = s[0, :]
+        v[:, x] = v[:, 0] - value
+        s[:, x] = s[:, 0]
+        v[x, x] = 0.0
+        s[x, x] = False
+        return self
+
+    def includes(self, other: DBM) -> bool:
+        """``other`` is a subset of this zone (both canonical): entrywise comparison."""
+        if other.empty:
+            return True
+        if self.empty:
+            return False
+        return not bool(less_bound(self.v, self.s, other.v, other.s).any())
+
+    def extrapolate(self, k: Sequence[float]) -> DBM:
+        """k-normalisation: forget bounds beyond each clock's largest constant ``k[i]``.
+
+        Entries above ``(k_i, <=)`` become ``inf``; entries below ``(-k_j, <)`` become
+        ``(-k_j, <)``; then re-close.  ``k[0]`` is 0; ``inf`` disables it for a clock.
+        """
+        if self.empty:
+            return self
+        kk = np.asarray(k, dtype=np.float64)
+        v, s = self.v, self.s
+        above = v > kk[:, None] + EPS
+        below = v < -kk[None, :] - EPS
+        np.fill_diagonal(above, False)
+        np.fill_diagonal(below, False)
+        v[above] = INF
+        s[above] = False
+        lim = np.broadcast_to(-kk[None, :], v.shape)
+        v[below] = lim[below]
+        s[below] = True
+        return self.canonicalize()
+
+    # --- queries ------------------------------------------------------------------------------
+
+    def upper(self, x: int) -> tuple[float, bool]:
+        """The upper bound of clock ``x``: (value, strict)."""
+        return float(self.v[x, 0]), bool(self.s[x, 0])
+
+    def lower(self, x: int) -> tuple[float, bool]:
+        """The lower bound of clock ``x``: (value, strict)."""
+        return float(-self.v[0, x]), bool(self.s[0, x])
+
+    def satisfiable_with(self, i: int, j: int, c: float, strict: bool = False) -> bool:
+        """Whether the zone meets ``x_i - x_j <= c`` (``<``) somewhere, without changing it."""
+        if self.empty:
+            return False
+        tot = self.v[j, i] + c
+        return not (tot < -EPS or (abs(tot) <= EPS and (bool(self.s[j, i]) or strict)))
+
+    def key(self) -> bytes:
+        """Bytes identifying the zone (for hashing equal zones)."""
+        return self.v.tobytes() + self.s.tobytes()
+
+    def __repr__(self) -> str:
+        rows = []
+        for i in range(self.dim):
+            cells = []
+            for j in range(self.dim):
+                val = self.v[i, j]
+                cells.append("inf" if np.isinf(val) else f"{'<' if self.s[i, j] else '<='}{val:g}")
+            rows.append(" ".join(cells))
+        return "DBM(" + ("empty" if self.empty else "; ".join(rows)) + ")"

@@ -1,0 +1,484 @@
+"""The simple temporal network of a show under timing drift, and exact questions about it.
+
+The model (DESIGN.md, "Verification"; ``docs/verification.md``, "Timing"): every robot is a chain
+of *steps*.  A timed step of nominal duration ``d`` takes any time in ``[d(1-e), d(1+e)]`` (``e``
+is the robot's drift), independently of every other step; a ``wait`` is timed by the robot's own
+clock (a crystal, good to 1e-4) and is exact unless the caller says otherwise.  A barrier step is
+an AND-join: the robots named by the barrier stand still from their arrival until the release,
+which is the latest arrival.  The show starts for every robot at time 0.
+
+Every event time is a max-plus expression of the step durations, monotone in each, so the earliest
+and latest times of every event are single simulations with all durations at their minimum or
+maximum (:meth:`TimingNetwork.earliest`, :meth:`TimingNetwork.latest`).
+
+Questions that relate two robots ("can robot A be inside interval a while robot B is inside
+interval b?", "how long can a robot wait at a barrier?") are decided exactly on the *distance
+graph* of Dechter, Meiri & Pearl (1991), restricted to the events the question depends on:
+
+- A release ``r = max(a_i)`` is not a simple temporal constraint; the relaxation keeps ``r >= a_i``
+  only.  If the relaxation is inconsistent (a negative cycle, found by Floyd-Warshall closure), so
+  is the real network.
+- A consistent relaxation yields a solution (the earliest one, variable by variable).  If every
+  release in it equals its latest arrival, durations that produce exactly those times exist
+  (clamp each arrival's slack into its band), so the answer is a real timing: a witness.
+- Otherwise the first barrier whose release lies above all its arrivals is split on who arrives
+  last: one child per participant ``k`` adding ``r <= a_k``.  The children cover the real
+  semantics exactly, so depth-first search over them is a decision procedure.
+
+Only the events that can influence the question enter the network: the chains back to the latest
+``synchronize()`` of *all* robots before it (everything after such a barrier depends on the past
+only through its release time) and the barriers reachable backwards from the question.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import networkx as nx
+import numpy as np
+import numpy.typing as npt
+
+from ccr.verify.dbm import DBM, EPS, INF
+
+FloatArray = npt.NDArray[np.float64]
+
+__all__ = [
+    "Event",
+    "Schedule",
+    "Step",
+    "TimingNetwork",
+    "Witness",
+]
+
+#: An event: a robot and a boundary index in its chain (0 = show start, k = after its k-th step).
+Event = tuple[str, int]
+#: An occupancy interval of a robot: boundaries ``(p1, p2)``; ``p2 = None`` is "for ever".
+Span = tuple[int, int | None]
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """One step of a robot's chain: timed (``nominal`` seconds, drifting or not) or a barrier.
+
+    ``tag`` is the caller's label (which segment or trajectory piece the step is).
+    """
+
+    nominal: float = 0.0
+    drifts: bool = True
+    barrier: int | None = None
+    tag: object = None
+
+    @property
+    def is_barrier(self) -> bool:
+        """True for a barrier step."""
+        return self.barrier is not None
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Times of every event of one timing: ``boundary[r][k]`` and ``release[b]`` (s)."""
+
+    boundary: dict[str, FloatArray]
+    release: dict[int, float]
+    arrivals: dict[int, dict[str, float]]
+
+    @property
+    def finish(self) -> float:
+        """When the last robot finishes its chain."""
+        return max((float(t[-1]) for t in self.boundary.values()), default=0.0)
+
+    def time(self, ev: Event) -> float:
+        """The time of event ``ev``."""
+        return float(self.boundary[ev[0]][ev[1]])
+
+
+@dataclass(frozen=True)
+class Witness:
+    """An admissible timing that answers a question: the times (s) of the queried events."""
+
+    times: dict[Event, float]
+    splits: int = 0  # how many branch-and-bound nodes it took
+
+
+@dataclass
+class _Reduced:
+    """The distance graph of the events a question depends on (node 0 is the origin)."""
+
+    dbm: DBM
+    node: dict[Event, int]
+    barriers: list[tuple[int, list[int]]]  # (release node, arrival nodes), in topological order
+    origin_barrier: int | None = None
+    stats: dict[str, int] = field(default_factory=dict)
+
+
+class TimingNetwork:
+    """Robot chains of steps joined by barriers, each robot with its drift ``e``.
+
+    ``barriers`` maps each barrier id to its participants; each participant's chain holds exactly
+    one step for it.  Raises ``ValueError`` if the barriers cannot be ordered (a deadlock).
+    """
+
+    def __init__(
+        self,
+        chains: Mapping[str, Sequence[Step]],
+        barriers: Mapping[int, Sequence[str]],
+        drift: Mapping[str, float] | float = 0.05,
+        wait_drift: bool = False,
+    ) -> None:
+        self.robots: tuple[str, ...] = tuple(chains)
+        self.chains: dict[str, tuple[Step, ...]] = {r: tuple(c) for r, c in chains.items()}
+        self.participants: dict[int, tuple[str, ...]] = {b: tuple(p) for b, p in barriers.items()}
+        if isinstance(drift, Mapping):
+            self.drift: dict[str, float] = {r: float(drift.get(r, 0.05)) for r in self.robots}
+        else:
+            self.drift = dict.fromkeys(self.robots, float(drift))
+        self.wait_drift = wait_drift
+        self.barpos: dict[int, dict[str, int]] = {b: {} for b in self.participants}
+        for r, chain in self.chains.items():
+            for i, st in enumerate(chain):
+                if st.barrier is not None:
+                    if st.barrier not in self.barpos:
+                        raise ValueError(f"{r}: step {i} names unknown barrier {st.barrier}")
+                    self.barpos[st.barrier][r] = i
+        for b, parts in self.participants.items():
+            if set(parts) != set(self.barpos[b]):
+                raise ValueError(f"barrier {b}: participants {parts} disagree with the chains")
+        g = nx.DiGraph()
+        g.add_nodes_from(self.participants)
+        for chain in self.chains.values():
+            bs = [st.barrier for st in chain if st.barrier is not None]
+            g.add_edges_from(itertools.pairwise(bs))
+        try:
+            self.order: tuple[int, ...] = tuple(nx.lexicographical_topological_sort(g))
+        except nx.NetworkXUnfeasible as exc:
+            raise ValueError("the barriers cannot be ordered: the show would deadlock") from exc
+        self._rank = {b: k for k, b in enumerate(self.order)}
+        everyone = set(self.robots)
+        self.full_barriers: tuple[int, ...] = tuple(
+            b for b in self.order if set(self.participants[b]) == everyone
+        )
+        self._bar_steps: dict[str, npt.NDArray[np.int64]] = {
+            r: np.array([i for i, st in enumerate(c) if st.is_barrier], dtype=np.int64)
+            for r, c in self.chains.items()
+        }
+        self.nominal_d: dict[str, FloatArray] = {
+            r: np.array([0.0 if st.is_barrier else st.nominal for st in c], dtype=np.float64)
+            for r, c in self.chains.items()
+        }
+        self.lo: dict[str, FloatArray] = {}
+        self.hi: dict[str, FloatArray] = {}
+        for r, c in self.chains.items():
+            e = self.drift[r]
+            band = np.array(
+                [0.0 if st.is_barrier or (not st.drifts and not wait_drift) else e for st in c],
+                dtype=np.float64,
+            )
+            self.lo[r] = self.nominal_d[r] * (1.0 - band)
+            self.hi[r] = self.nominal_d[r] * (1.0 + band)
+        self._plo = {r: np.concatenate([[0.0], np.cumsum(v)]) for r, v in self.lo.items()}
+        self._phi = {r: np.concatenate([[0.0], np.cumsum(v)]) for r, v in self.hi.items()}
+
+    # --- derived networks ---------------------------------------------------------------------
+
+    def with_drift(self, drift: Mapping[str, float] | float) -> TimingNetwork:
+        """The same chains and barriers under another drift."""
+        return TimingNetwork(self.chains, self.participants, drift, self.wait_drift)
+
+    # --- simulation (max-plus) ----------------------------------------------------------------
+
+    def simulate(self, durations: Mapping[str, FloatArray]) -> Schedule:
+        """Event times when step ``i`` of robot ``r`` takes ``durations[r][i]`` (barriers: max)."""
+        times = {r: np.zeros(len(c) + 1) for r, c in self.chains.items()}
+        pos = dict.fromkeys(self.robots, 0)
+        release: dict[int, float] = {}
+        arrivals: dict[int, dict[str, float]] = {}
+
+        def advance(r: str, upto: int) -> None:
+            p = pos[r]
+            if upto > p:
+                times[r][p + 1 : upto + 1] = times[r][p] + np.cumsum(durations[r][p:upto])
+            pos[r] = upto
+
+        for b in self.order:
+            arr: dict[str, float] = {}
+            for r, s in self.barpos[b].items():
+                advance(r, s)
+                arr[r] = float(times[r][s])
+            rel = max(arr.values())
+            for r, s in self.barpos[b].items():
+                times[r][s + 1] = rel
+                pos[r] = s + 1
+            release[b] = rel
+            arrivals[b] = arr
+        for r, c in self.chains.items():
+            advance(r, len(c))
+        return Schedule(times, release, arrivals)
+
+    @cached_property
+    def nominal(self) -> Schedule:
+        """Every step at its nominal duration (the plan)."""
+        return self.simulate(self.nominal_d)
+
+    @cached_property
+    def earliest(self) -> Schedule:
+        """Every step at its shortest: the earliest time of every event (monotonicity)."""
+        return self.simulate(self.lo)
+
+    @cached_property
+    def latest(self) -> Schedule:
+        """Every step at its longest: the latest time of every event."""
+        return self.simulate(self.hi)
+
+    # --- the reduced distance graph -----------------------------------------------------------
+
+    def _origin(self, events: Iterable[Event]) -> tuple[dict[str, int], int | None]:
+        """Start boundary of each robot: after the latest all-robot barrier before ``events``."""
+        first: dict[str, int] = {}
+        for r, p in events:
+            first[r] = min(first.get(r, p), p)
+        for b in reversed(self.full_barriers):
+            bp = self.barpos[b]
+            if all(bp[r] + 1 <= p for r, p in first.items()):
+                return {r: bp[r] + 1 for r in self.robots}, b
+        return dict.fromkeys(self.robots, 0), None
+
+    def _reduce(self, events: Sequence[Event]) -> _Reduced:
+        """The distance graph over the origin, the needed barriers and ``events``."""
+        start, origin = self._origin(events)
+        need: dict[str, int] = {}
+        for r, p in events:
+            need[r] = max(need.get(r, p), p)
+        done = {r: start[r] for r in self.robots}
+        work = list(need)
+        while work:
+            r = work.pop()
+            steps = self._bar_steps[r]
+            lo_i = int(np.searchsorted(steps, done[r]))
+            hi_i = int(np.searchsorted(steps, need[r]))
+            done[r] = max(done[r], need[r])
+            for s in steps[lo_i:hi_i]:
+                b = self.chains[r][int(s)].barrier
+                assert b is not None
+                for c, sc in self.barpos[b].items():
+                    if need.get(c, -1) < sc + 1:
+                        need[c] = sc + 1
+                        work.append(c)
+        node: dict[Event, int] = {}
+        rel_node: dict[int, int] = {}
+        counter = [1]
+
+        def node_of(r: str, p: int) -> int:
+            if p == start[r]:
+                return 0
+            prev = self.chains[r][p - 1]
+            if prev.barrier is not None:
+                b = prev.barrier
+                if b not in rel_node:
+                    rel_node[b] = counter[0]
+                    counter[0] += 1
+                return rel_node[b]
+            key = (r, p)
+            if key not in node:
+                node[key] = counter[0]
+                counter[0] += 1
+            return node[key]
+
+        chain_edges: list[tuple[int, int, float, float]] = []
+        bar_edges: dict[int, list[int]] = {}
+        for r, top in need.items():
+            if top < start[r]:
+                continue
+            steps = self._bar_steps[r]
+            bs = steps[(steps >= start[r]) & (steps < top)]
+            pts = {start[r], top}
+            pts.update(int(s) for s in bs)
+            pts.update(int(s) + 1 for s in bs)
+            pts.update(p for rr, p in events if rr == r)
+            ordered = sorted(pts)
+            for p, q in itertools.pairwise(ordered):
+                np_, nq = node_of(r, p), node_of(r, q)
+                st = self.chains[r][p]
+                if q == p + 1 and st.barrier is not None:
+                    bar_edges.setdefault(st.barrier, []).append(np_)
+                    nq = node_of(r, q)
+                else:
+                    lo = float(self._plo[r][q] - self._plo[r][p])
+                    hi = float(self._phi[r][q] - self._phi[r][p])
+                    chain_edges.append((np_, nq, lo, hi))
+        for ev in events:
+            node[ev] = node_of(*ev)
+        n = counter[0]
+        v = np.full((n, n), INF)
+        s = np.zeros((n, n), dtype=np.bool_)
+        np.fill_diagonal(v, 0.0)
+        for a, b_, lo, hi in chain_edges:
+            # t_b - t_a in [lo, hi]
+            v[b_, a] = min(v[b_, a], hi)
+            v[a, b_] = min(v[a, b_], -lo)
+        barriers: list[tuple[int, list[int]]] = []
+        for b in sorted(bar_edges, key=self._rank.__getitem__):
+            rn = rel_node[b]
+            for an in bar_edges[b]:
+                v[an, rn] = min(v[an, rn], 0.0)  # arrival <= release
+            barriers.append((rn, bar_edges[b]))
+        # Every event happens at or after the origin (chains have non-negative durations).
+        v[0, :] = np.minimum(v[0, :], 0.0)
+        dbm = DBM(v, s).canonicalize()
+        return _Reduced(dbm, node, barriers, origin, stats={"nodes": n, "barriers": len(barriers)})
+
+    # --- exact questions ----------------------------------------------------------------------
+
+    def can_overlap(self, a: str, span_a: Span, b: str, span_b: Span) -> Witness | None:
+        """Can ``a`` be strictly inside ``span_a`` while ``b`` is strictly inside ``span_b``?
+
+        Spans are boundary indices ``(p1, p2)`` of the robots' chains (``p2 = None``: for ever);
+        the occupancy is the open interval between the two events, so two intervals that only
+        touch do not overlap.  Returns a :class:`Witness` (the times of the four events in an
+        admissible timing where the intervals overlap) or ``None`` when no timing does.
+        """
+        (p1, p2), (q1, q2) = span_a, span_b
+        early, late = self.earliest, self.latest
+        # Necessary conditions from the event bounds: cheap and usually decisive.
+        if p2 is not None and early.boundary[b][q1] >= late.boundary[a][p2] - EPS:
+            return None
+        if q2 is not None and early.boundary[a][p1] >= late.boundary[b][q2] - EPS:
+            return None
+        events: list[Event] = [(a, p1), (b, q1)]
+        if p2 is not None:
+            events.append((a, p2))
+        if q2 is not None:
+            events.append((b, q2))
+        red = self._reduce(events)
+        dbm = red.dbm.copy()
+        u1, v1 = red.node[(a, p1)], red.node[(b, q1)]
+        if q2 is not None:
+            dbm.constrain(u1, red.node[(b, q2)], 0.0, strict=True)
+        if p2 is not None:
+            dbm.constrain(v1, red.node[(a, p2)], 0.0, strict=True)
+        found = _search_feasible(dbm, red.barriers)
+        if found is None:
+            return None
+        sol, splits = found
+        # Times in the reduced graph count from the origin barrier; any admissible release of it
+        # will do for the witness, so report them from its nominal release.
+        base = 0.0 if red.origin_barrier is None else self.nominal.release[red.origin_barrier]
+        return Witness({ev: base + float(sol[red.node[ev]]) for ev in events}, splits)
+
+    def max_difference(self, x: Event, y: Event) -> float:
+        """The largest ``t(y) - t(x)`` over all admissible timings (``inf`` if unbounded)."""
+        red = self._reduce([x, y])
+        return _search_max(red.dbm, red.barriers, red.node[x], red.node[y])
+
+    def max_wait(self, barrier: int, robot: str) -> float:
+        """The longest ``robot`` can stand at ``barrier`` (release minus its arrival)."""
+        s = self.barpos[barrier][robot]
+        if self.chains[robot][s].barrier != barrier:
+            raise ValueError("robot does not take part in the barrier")
+        return self.max_difference((robot, s), (robot, s + 1))
+
+
+# --- search ------------------------------------------------------------------------------------
+
+
+def _solution(dbm: DBM) -> FloatArray:
+    """A point of a consistent canonical zone, each variable as early as it may be.
+
+    Variables are fixed one by one in order of their lower bounds (re-closing after each), which
+    keeps releases at their arrivals whenever nothing pushes them later.  A strict lower bound
+    is met a hair above it.
+    """
+    work = dbm.copy()
+    n = work.dim
+    sol = np.zeros(n)
+    order = np.argsort(-work.v[0, :], kind="stable")
+    for i in order:
+        if i == 0:
+            continue
+        lo = -work.v[0, i]
+        if work.s[0, i]:
+            hi = work.v[i, 0]
+            step = 1e-6 if np.isinf(hi) else min(1e-6, (hi - lo) / 2.0)
+            lo = lo + step
+        sol[i] = lo
+        work.constrain(int(i), 0, float(lo)).constrain(0, int(i), float(-lo))
+        if work.empty:  # rounding at a razor-thin strict bound; callers treat it as no witness
+            return sol
+    return sol
+
+
+def _violated(sol: FloatArray, barriers: Sequence[tuple[int, list[int]]]) -> int | None:
+    """Index of the first barrier released later than all its arrivals in ``sol``."""
+    for k, (rn, arrs) in enumerate(barriers):
+        if sol[rn] > max(sol[a] for a in arrs) + 1e-7:
+            return k
+    return None
+
+
+def _children(
+    dbm: DBM, barrier: tuple[int, list[int]], sol: FloatArray | None
+) -> list[DBM]:
+    """One child per participant arriving last (``release <= its arrival``), best first."""
+    rn, arrs = barrier
+    order = sorted(arrs, key=lambda a: -sol[a]) if sol is not None else list(arrs)
+    out = []
+    for an in order:
+        child = dbm.copy().constrain(rn, an, 0.0)
+        if not child.empty:
+            out.append(child)
+    return out
+
+
+def _search_feasible(
+    root: DBM, barriers: Sequence[tuple[int, list[int]]]
+) -> tuple[FloatArray, int] | None:
+    """Depth-first split on last arrivals until a realizable solution or exhaustion."""
+    stack = [root]
+    nodes = 0
+    while stack:
+        dbm = stack.pop()
+        nodes += 1
+        if dbm.empty:
+            continue
+        sol = _solution(dbm)
+        k = _violated(sol, barriers)
+        if k is None:
+            return sol, nodes
+        stack.extend(reversed(_children(dbm, barriers[k], sol)))
+    return None
+
+
+def _search_max(
+    root: DBM, barriers: Sequence[tuple[int, list[int]]], x: int, y: int
+) -> float:
+    """Branch and bound for the largest ``t_y - t_x`` under the exact barrier semantics."""
+    best = -INF
+    stack = [root]
+    while stack:
+        dbm = stack.pop()
+        if dbm.empty:
+            continue
+        ub = float(dbm.v[y, x])
+        if ub <= best + EPS:
+            continue
+        if np.isinf(ub):
+            # Some release is unbounded in the relaxation: split the first such barrier.
+            k = next(
+                (j for j, (rn, _) in enumerate(barriers) if np.isinf(dbm.v[rn, 0])), None
+            )
+            if k is None:  # pragma: no cover - chains are bounded, so an unbounded t_y has one
+                return INF
+            stack.extend(reversed(_children(dbm, barriers[k], None)))
+            continue
+        fixed = dbm.copy().constrain(y, x, ub).constrain(x, y, -ub)
+        if fixed.empty:  # pragma: no cover - ub is attained in a consistent canonical zone
+            continue
+        sol = _solution(fixed)
+        k = _violated(sol, barriers)
+        if k is None:
+            best = ub
+            continue
+        stack.extend(reversed(_children(dbm, barriers[k], sol)))
+    return best
