@@ -25,7 +25,7 @@ def test_barrier_waits() -> None:
     first, second = barrier_waits(_plan())
     assert first.release == pytest.approx(5.5)
     assert first.last == ("Frederik",)
-    assert dict((n, w) for n, _, w in first.waits) == pytest.approx({"Nille": 2.5, "Frederik": 0.0})
+    assert {n: w for n, _, w in first.waits} == pytest.approx({"Nille": 2.5, "Frederik": 0.0})
     assert second.last == ("Nille", "Frederik")
     assert second.total_wait == pytest.approx(1.0)
 
