@@ -23,6 +23,8 @@ from ccr.timeline.plan import PLAN_VERSION  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 SCHEMA_PATH = ROOT / "ccr" / "schemas" / "plan.schema.json"
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
+#: Every script whose plan must validate: the examples and the golden test's show.
+SCRIPTS = [*EXAMPLES, ROOT / "tests" / "timeline" / "golden" / "tiny_show.py"]
 SAMPLE_KEYS = ("t", "x", "y", "heading", "v", "omega", "curvature", "wheel_left", "wheel_right")
 
 
@@ -56,7 +58,7 @@ def test_there_are_examples() -> None:
     assert len(EXAMPLES) >= 5, EXAMPLES
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("example", SCRIPTS, ids=lambda p: p.stem)
 def test_example_plan_validates(example: Path, validator: Any) -> None:
     doc = plan_of(example)
     errors = _errors(validator, doc)
@@ -64,7 +66,7 @@ def test_example_plan_validates(example: Path, validator: Any) -> None:
     assert doc["version"] == PLAN_VERSION
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("example", SCRIPTS, ids=lambda p: p.stem)
 def test_example_samples_are_uniform_and_complete(example: Path) -> None:
     doc = plan_of(example)
     dt, duration = doc["dt"], doc["duration"]
@@ -84,7 +86,7 @@ def test_example_samples_are_uniform_and_complete(example: Path) -> None:
     assert len(lengths) == 1, f"robots have different sample counts: {lengths}"
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("example", SCRIPTS, ids=lambda p: p.stem)
 def test_example_segments_are_ordered_and_stand_still_between(example: Path) -> None:
     doc = plan_of(example)
     for robot in doc["robots"]:
@@ -106,7 +108,7 @@ def test_example_segments_are_ordered_and_stand_still_between(example: Path) -> 
         assert np.all(v[after] == 0.0), f"{robot['name']} moves after its last segment"
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("example", SCRIPTS, ids=lambda p: p.stem)
 def test_example_kinematics_agree(example: Path) -> None:
     """omega and the wheel speeds follow from v and curvature as plan-format.md says."""
     doc = plan_of(example)

@@ -1,0 +1,20 @@
+"""The golden plan's show: exact lines and arcs only (no fitted moveTo), one barrier, a human."""
+# ruff: noqa: F403, F405
+from ccr import *
+
+scene(width=4, depth=3)
+forbiddenArea("trap", color(255, 0, 0), 1, 2, 1.5, 2.5)
+referencePoint(color(0, 0, 255), 0, 1.5)
+
+lamp = robot("Lamp", color(255, 220, 140))
+dancer = robot("Dancer", human, color(255, 255, 255))
+initialPose(lamp, -1, 0.5, north)
+initialPose(dancer, 1, 0.5, north)
+
+move(lamp, 0.5)
+circleRight(lamp, 0.5, 90)
+move(dancer, 0.3, "!")
+synchronize()
+wait(lamp, 0.5)
+moveBacking(lamp, 0.2)
+circleLeftBacking(dancer, 0.5, 45)
