@@ -25,12 +25,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ccr.timeline.ir import Scene  # noqa: E402
-from ccr.timeline.plan import Plan  # noqa: E402
-from ccr.verify.footprint import rect_separation  # noqa: E402
-from ccr.verify.geometry import check_geometry  # noqa: E402
-from ccr.verify.limits import check_limits  # noqa: E402
-from tests.verify.plan_builder import make_plan, robot  # noqa: E402
+from ccr.timeline.ir import Scene
+from ccr.timeline.plan import Plan
+from ccr.verify.footprint import rect_separation
+from ccr.verify.geometry import check_geometry
+from ccr.verify.limits import check_limits
+from tests.verify.plan_builder import make_plan, robot
 
 
 def synthetic_plan(n_robots: int, n_instructions: int, seed: int = 1) -> Plan:

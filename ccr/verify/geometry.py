@@ -54,6 +54,7 @@ __all__ = [
     "Episode",
     "RobotMotion",
     "check_geometry",
+    "find_episodes",
     "swept_overlaps",
 ]
 
