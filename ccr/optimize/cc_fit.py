@@ -67,9 +67,30 @@ class _Interval:
     transition: bool
 
 
-def _structure(word: Word) -> tuple[list[_Interval], list[tuple[float, float, float]]]:
-    """Intervals of the word and their warm start (length, sigma, curvature at start)."""
-    parts = [p for p in word.parts if p[1] > 1e-9]
+def _structure(
+    word: Word, keep_inner_zeros: bool = True, flexible: bool = False
+) -> tuple[list[_Interval], list[tuple[float, float, float]]]:
+    """Intervals of the word and their warm start (length, sigma, curvature at start).
+
+    Zero-length parts at either end of a phase carry nothing and go (so do phases left empty:
+    a cusp without travel, whose neighbours then join one phase).  Zero-length parts inside a
+    phase stay if ``keep_inner_zeros``: a CSC word with S = 0 still needs its line once the
+    corners become clothoids.  With ``flexible`` every transition is two intervals of opposite
+    ramp direction, so the curvature may overshoot and come back (short S-bends need that).
+    """
+    phases: list[list[tuple[Gear, float, float]]] = []
+    for g, ln, k in word.parts:
+        if phases and phases[-1][-1][0] == g:
+            phases[-1].append((g, ln, k))
+        else:
+            phases.append([(g, ln, k)])
+    parts: list[tuple[Gear, float, float]] = []
+    for ph in phases:
+        while ph and ph[0][1] <= 1e-9:
+            ph.pop(0)
+        while ph and ph[-1][1] <= 1e-9:
+            ph.pop()
+        parts.extend(p for p in ph if keep_inner_zeros or p[1] > 1e-9)
     merged: list[tuple[Gear, float, float]] = []
     for g, ln, k in parts:
         if merged and merged[-1][0] == g and abs(merged[-1][2] - k) < 1e-12:
@@ -86,6 +107,9 @@ def _structure(word: Word) -> tuple[list[_Interval], list[tuple[float, float, fl
         elif prev is not None:
             intervals.append(_Interval(g, phase, True))
             guess.append((0.0, 0.0, prev[2]))  # length and sigma filled in by _warm
+            if flexible:
+                intervals.append(_Interval(g, phase, True))
+                guess.append((-1.0, 0.0, prev[2]))  # the counter-ramp (marked by length -1)
         intervals.append(_Interval(g, phase, False))
         guess.append((ln, 0.0, k))
         prev = (g, ln, k)
@@ -104,19 +128,25 @@ def _warm(
     taking half its length from the part before and half from the part after (but never more
     than half of a part: a length starting on its bound 0 stalls IPOPT).
     """
-    lengths = [g[0] for g in guess]
+    # Zero-length parts start slightly inside their bound (l >= 0), where IPOPT moves freely.
+    lengths = [max(g[0], 1e-3) for g in guess]
     sigmas = [0.0] * len(guess)
     for j, iv in enumerate(intervals):
         if not iv.transition:
             continue
-        k_from, k_to = guess[j - 1][2], guess[j + 1][2]
+        if guess[j][0] < 0.0:  # a counter-ramp: opposite direction, nearly unused at first
+            lengths[j] = 1e-3
+            sigmas[j] = -sigmas[j - 1]
+            continue
+        nxt = j + 2 if guess[j + 1][0] < 0.0 else j + 1
+        k_from, k_to = guess[j - 1][2], guess[nxt][2]
         rate = s_max * (1.0 - _MARGIN)
         ln = abs(k_to - k_from) / rate
         lengths[j] = ln
-        sigmas[j] = math.copysign(rate, k_to - k_from)
+        sigmas[j] = rate if k_to >= k_from else -rate
         if borrow:
             lengths[j - 1] -= min(ln / 2.0, guess[j - 1][0] / 2.0)
-            lengths[j + 1] -= min(ln / 2.0, guess[j + 1][0] / 2.0)
+            lengths[nxt] -= min(ln / 2.0, guess[nxt][0] / 2.0)
     kappas = []
     for j, iv in enumerate(intervals):
         if j == 0 or intervals[j - 1].phase != iv.phase:
@@ -248,7 +278,9 @@ def _pieces(
             k = kappas[iv.phase]
         ln = max(0.0, lengths[j])
         k1 = k + sigmas[j] * ln
-        if ln > 1e-9:
+        # Even a vanishing interval is kept: if it is a whole phase, it is a real stop (the
+        # robot reverses for no distance), and it is what licenses the curvature jump there.
+        if ln > 0.0:
             # Clip solver noise (< 1e-9) so a grid check never sees |k| a hair above k_max.
             out.append(
                 PathPiece(iv.gear, ln, float(np.clip(k, -k_max, k_max)), float(np.clip(k1, -k_max, k_max)))
@@ -274,17 +306,41 @@ def candidate_words(rel: tuple[float, float, float], mode: str, radius: float) -
     if not words:
         return []
     best = words[0].length
-    return [w for w in words if w.length <= best * _CANDIDATE_SLACK + 1e-9][:_MAX_CANDIDATES]
+    return words[:_MAX_CANDIDATES]
 
 
 def fit_word(
     rel: tuple[float, float, float], word: Word, k_max: float, s_max: float
 ) -> tuple[PathPiece, ...] | None:
     """Fit one warm-start word; ``None`` if IPOPT fails or the result misses the target."""
-    intervals, guess = _structure(word)
-    if not intervals:
-        return None
     yaw_end = integrate_parts(word.parts)[2]
+    for keep, flexible in ((True, False), (False, False), (True, True)):
+        intervals, guess = _structure(word, keep, flexible)
+        if not intervals:
+            return None
+        if not any(iv.transition for iv in intervals):
+            # Curvature jumps only at standstills (start, cusps, end): the word itself is
+            # already hybrid-curvature feasible, and shortest.  (The NLP would be overconstrained.)
+            whole = tuple(
+                PathPiece(iv.gear, g[0], g[2], g[2])
+                for iv, g in zip(intervals, guess, strict=True)
+                if g[0] > 0.0
+            )
+            return whole or (PathPiece(1, 0.0, 0.0, 0.0),)
+        pieces = _fit_structure(rel, yaw_end, intervals, guess, k_max, s_max)
+        if pieces is not None:
+            return pieces
+    return None
+
+
+def _fit_structure(
+    rel: tuple[float, float, float],
+    yaw_end: float,
+    intervals: list[_Interval],
+    guess: list[tuple[float, float, float]],
+    k_max: float,
+    s_max: float,
+) -> tuple[PathPiece, ...] | None:
     solver = _solver(intervals)
     # Warm starts tried in turn: corners smoothed symmetrically; the word's parts kept whole;
     # and the latter with the phases starting straight (IPOPT stalls now and then on a start

@@ -31,6 +31,8 @@ SIGMA_SHARE = 0.5
 #: End-pose tolerance every emitted path meets (m, degrees).
 END_TOL_POS = 1e-3
 END_TOL_DEG = 0.1
+#: A moveTo closer than this to its start (m, and rad of heading) is no move at all.
+STAND_STILL = 1e-6
 #: Loop warning: turning this much (degrees) beyond the heading change that is needed.
 LOOP_EXTRA_DEG = 300.0
 #: Detour warning: longer than this many times the distance, and by more than DETOUR_EXTRA m.
@@ -122,8 +124,9 @@ def _pose_path(
     start = segment.start_pose
     target = spec.target
     rel = relative_target(start, target)
-    if math.hypot(rel[0], rel[1]) < 1e-9 and abs(rel[2]) < 1e-9:
-        # Already there: the robot stands still (a zero-length piece keeps the Path non-empty).
+    if math.hypot(rel[0], rel[1]) < STAND_STILL and abs(rel[2]) < STAND_STILL:
+        # Already there (closer than any robot can place itself; a loop for a micrometre would
+        # be absurd): the robot stands still (a zero-length piece keeps the Path non-empty).
         return Path(start, (PathPiece(1, 0.0, 0.0, 0.0),)), []
     k_max, s_max = curvature_limits(rtype)
     key = fit_key(spec.mode, rel, k_max, s_max) if cache is not None else ""
