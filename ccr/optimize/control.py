@@ -52,13 +52,9 @@ def normalize_control(raw: object) -> str:
     mean "hold").
     """
     if not isinstance(raw, str):
-        raise ValueError(
-            f'a control string must be text such as "++__--", not {type(raw).__name__} {raw!r}'
-        )
+        raise ValueError(f'a control string must be text such as "++__--", not {type(raw).__name__} {raw!r}')
     if raw == "":
-        raise ValueError(
-            'a control string needs at least one character, e.g. "++__--"; leave it out for a normal move'
-        )
+        raise ValueError('a control string needs at least one character, e.g. "++__--"; leave it out for a normal move')
     bad = [c for c in raw if not c.isprintable()]
     if bad:
         raise ValueError(

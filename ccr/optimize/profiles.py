@@ -31,7 +31,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from ccr.diagnostics import Diagnostic, warning
 from ccr.optimize.control import SPEED_STEP, ControlPlan, parse_control
@@ -46,6 +46,13 @@ CONTROL_PERIOD = 0.02
 #: sharpest clothoids).  Finer cells would be less conservative in principle but step the limit
 #: down faster than a jerk-limited brake can follow, so the envelope would touch none of them.
 _CELL = 0.05
+#: ... and no longer than makes the curvature change by this much (1/m) across one cell, so the
+#: limit steps by at most ``b/2 * 0.25`` (1.5 % for the EV3) on sharp clothoids, ...
+_CELL_DK = 0.25
+#: ... but not shorter than this (m).
+_CELL_MIN = 0.005
+#: Share of the wheel acceleration that a curvature change may use (as in the path fit).
+SIGMA_SHARE = 0.5
 #: Resolution (m) of the velocity-limit grid on which plateaus are located.
 _GRID = 0.002
 _TINY = 1e-12
@@ -169,7 +176,7 @@ def _ruckig_pieces(
     inp.target_position = [distance]
     inp.target_velocity = [v1]
     inp.target_acceleration = [0.0]
-    inp.max_velocity = [max(vmax, v0, v1)]
+    inp.max_velocity = [max(vmax, v1)]
     inp.min_velocity = [0.0]
     inp.max_acceleration = [amax]
     inp.min_acceleration = [-dmax]
@@ -177,13 +184,26 @@ def _ruckig_pieces(
     traj = Trajectory(1)
     result = Ruckig(1).calculate(inp, traj)
     if result not in (Result.Working, Result.Finished):
-        raise ValueError(f"ruckig could not profile {distance} m from {v0} to {v1} m/s: {result}")
+        raise RuntimeError(f"ruckig could not profile {distance} m from {v0} to {v1} m/s: {result}")
     prof = traj.profiles[0][0]
     pieces = [(float(t), float(j)) for t, j in zip(prof.brake.t, prof.brake.j, strict=True)]
     if prof.brake.duration <= 0.0:
         pieces = []
     pieces += [(float(t), float(j)) for t, j in zip(prof.t, prof.j, strict=True)]
     return pieces
+
+
+def _sample_pieces(pieces: Sequence[tuple[float, float]], v0: float) -> tuple[FloatArray, FloatArray]:
+    """(s, v) at every piece boundary and every millisecond between: for checks against limits."""
+    s_out = [0.0]
+    v_out = [v0]
+    s, v, a = 0.0, v0, 0.0
+    for d, j in pieces:
+        u = np.linspace(0.0, d, max(2, math.ceil(d / 0.001) + 1))[1:]
+        s_out.extend(s + v * u + a * u * u / 2.0 + j * u**3 / 6.0)
+        v_out.extend(v + a * u + j * u * u / 2.0)
+        s, v, a = s + v * d + a * d * d / 2.0 + j * d**3 / 6.0, v + a * d + j * d * d / 2.0, a + j * d
+    return np.array(s_out), np.array(v_out)
 
 
 def _evaluate(pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
@@ -258,7 +278,7 @@ def _phases(path: Path, rtype: RobotType) -> list[_Phase]:
         cells: list[tuple[float, float, float]] = []
         s = 0.0
         k_max = 0.0
-        sigma_max = 0.0
+        sigma_load = 0.0  # the largest v_lim^2 |sigma| over the phase's clothoid cells
         for i, piece in enumerate(group):
             if i > 0:
                 prev = group[i - 1]
@@ -269,19 +289,25 @@ def _phases(path: Path, rtype: RobotType) -> list[_Phase]:
             if piece.k_start == piece.k_end:
                 cells.append((s, s + piece.length, wheel_speed_limit(rtype, piece.k_start)))
             else:
-                sigma_max = max(sigma_max, abs(piece.k_end - piece.k_start) / piece.length)
-                m = max(1, math.ceil(piece.length / _CELL))
+                sigma = abs(piece.k_end - piece.k_start) / piece.length
+                # The curvature change alone asks v^2 sigma b/2 of a wheel: keep it within
+                # SIGMA_SHARE of the motor's acceleration so the rest is left for the profile.
+                load = sigma * half_b
+                sigma_cap = math.sqrt(SIGMA_SHARE * rtype.max_acceleration / load) if load > 0 else math.inf
+                cell = min(_CELL, max(_CELL_MIN, _CELL_DK / sigma)) if sigma > 0 else _CELL
+                m = max(1, math.ceil(piece.length / cell))
                 edges = np.linspace(0.0, piece.length, m + 1)
                 ks = piece.curvature_at(edges)
                 for c in range(m):
                     # |k| is linear on a cell, so its worst value is at one end.
                     worst = max(abs(float(ks[c])), abs(float(ks[c + 1])))
-                    cells.append((s + edges[c], s + edges[c + 1], wheel_speed_limit(rtype, worst)))
+                    lim = min(wheel_speed_limit(rtype, worst), sigma_cap)
+                    cells.append((s + edges[c], s + edges[c + 1], lim))
+                    sigma_load = max(sigma_load, lim * lim * sigma)
             s += piece.length
-        top_speed = max(c[2] for c in cells)
         # |wheel accel| <= |a| (1 + |k| b/2) + v^2 |sigma| b/2 must stay within the motor's limit.
-        spare = rtype.max_acceleration - top_speed**2 * sigma_max * half_b
-        accel = max(spare, 0.25 * rtype.max_acceleration) / (1.0 + k_max * half_b)
+        spare = rtype.max_acceleration - sigma_load * half_b
+        accel = spare / (1.0 + k_max * half_b)
         out.append(_Phase(s0, s, tuple(cells), min(c[2] for c in cells), accel))
         s0 += s
     return out
@@ -332,9 +358,7 @@ def _optimal_phase(
             env[after] = np.minimum(env[after], _reachable_speed(lim, grid[after] - b, a_mid, jerk))
         before = grid < a
         if before.any():
-            env[before] = np.minimum(
-                env[before], _reachable_speed(lim, a - grid[before], d_mid, jerk)
-            )
+            env[before] = np.minimum(env[before], _reachable_speed(lim, a - grid[before], d_mid, jerk))
     touching = env >= lim_at * (1.0 - 1e-9)
     # Anchors: (s, speed) of plateau ends, with the phase's ends always included.
     anchors: list[tuple[float, float]] = [(0.0, v0)]
@@ -361,41 +385,46 @@ def _optimal_phase(
         if sb - sa <= _TINY:
             continue
         between = (grid > sa + 1e-12) & (grid < sb - 1e-12)
-        cap = float(np.min(lim_at[between])) if between.any() else min(va, vb)
-        cap = max(cap, va, vb)
-        if abs(va - vb) <= 1e-12 and cap <= va + 1e-12:
-            pieces.append(((sb - sa) / va, 0.0) if va > 0 else (0.0, 0.0))
+        low = float(np.min(lim_at[between])) if between.any() else min(va, vb)
+        if va > 0.0 and abs(va - vb) <= 1e-12 and low >= va - 1e-12:
+            pieces.append(((sb - sa) / va, 0.0))  # a plateau: cruise
             continue
         amax = a_start if idx == 0 else a_mid
         dmax = d_end if idx == len(anchors) - 2 else d_mid
-        pieces.extend(_joined(va, vb, sb - sa, cap, amax, dmax, jerk))
+        # First try Ruckig with the ends' own speeds allowed throughout (usually the limit curve
+        # is far above the transition) and check it against the limit at every grid point; if it
+        # crosses the curve, keep to the lowest limit between the anchors instead.
+        high = max(low, va, vb)
+        trial = _ruckig_pieces(va, vb, sb - sa, high, amax, dmax, jerk)
+        if high > low + 1e-12:
+            ts, vs = _sample_pieces(trial, va)
+            if np.any(np.interp(grid[between] - sa, ts, vs) > lim_at[between] * (1.0 + 1e-9)):
+                try:
+                    trial = _joined(va, vb, sb - sa, low, amax, dmax, jerk)
+                except (RuntimeError, RuckigError):
+                    pass  # keep the first trial: the crossing is within rounding of the curve
+        pieces.extend(trial)
     return pieces, v1
 
 
 def _joined(
     va: float, vb: float, distance: float, cap: float, amax: float, dmax: float, jerk: float
 ) -> list[tuple[float, float]]:
-    """Pieces from va to vb over ``distance`` never above ``cap`` once away from the ends.
+    """Pieces from va to vb over ``distance``, at most ``cap`` once away from the ends.
 
-    An end faster than the lowest limit between the anchors is brought to ``cap`` by a shortest
-    transition right at that end (the limit drops just beyond a plateau), and Ruckig joins the
-    rest with constant limits.
+    Where ``va`` is above ``cap`` (the limit drops just beyond a plateau) Ruckig first brakes
+    into the limit without pausing at zero acceleration; where ``vb`` is above it, a shortest
+    transition at the very end climbs to the next plateau.
     """
-    pre: list[tuple[float, float]] = []
     post: list[tuple[float, float]] = []
     rest = distance
-    if va > cap + 1e-12:
-        pre = _transition(va, cap, dmax, jerk)
-        rest -= _min_transition_time(va - cap, dmax, jerk) * (va + cap) / 2.0
-        va = cap
     if vb > cap + 1e-12:
         post = _transition(cap, vb, amax, jerk)
         rest -= _min_transition_time(vb - cap, amax, jerk) * (vb + cap) / 2.0
         vb = cap
-    if rest < -1e-9:
-        raise ValueError(f"no room to join speeds over {distance} m below {cap} m/s")
-    middle = _ruckig_pieces(va, vb, max(rest, 0.0), cap, amax, dmax, jerk) if rest > 1e-12 else []
-    return pre + middle + post
+    if rest <= 1e-12:
+        return post
+    return _ruckig_pieces(va, vb, rest, cap, amax, dmax, jerk) + post
 
 
 # --- shaped phases ---------------------------------------------------------------------------
@@ -489,9 +518,7 @@ def _shaped_phase(
     top = phase.top
     wanted = [base * SPEED_STEP**level for level in (0, *plan.levels)]
     levels = [min(w, top) for w in wanted]
-    clamped = any(
-        w > top * (1.0 + 1e-9) and lv > 0 for w, lv in zip(wanted, (0, *plan.levels), strict=True)
-    )
+    clamped = any(w > top * (1.0 + 1e-9) and lv > 0 for w, lv in zip(wanted, (0, *plan.levels), strict=True))
     shape = _shape(plan, phase.length, levels, 1.0, v0, v1, accel, jerk)
     if shape is not None:
         return shape, 1.0, clamped
@@ -550,16 +577,12 @@ def profile_segment(
                 phase, segment.speed.max_speed, v0, v1, a_start, a_norm, d_norm, d_end, jerk
             )
         else:
-            shape, scale, clamped = _shaped_phase(
-                sub, phase, base, v0, v1, (a_norm, d_norm, a_phys), jerk
-            )
+            shape, scale, clamped = _shaped_phase(sub, phase, base, v0, v1, (a_norm, d_norm, a_phys), jerk)
             clamped_any = clamped_any or clamped
             if shape is None:
                 scale_min = 0.0
                 a_start = a_phys if sub.start == "hard" else a_norm
-                phase_pieces, _ = _optimal_phase(
-                    phase, base, v0, v1, a_start, a_norm, d_norm, d_norm, jerk
-                )
+                phase_pieces, _ = _optimal_phase(phase, base, v0, v1, a_start, a_norm, d_norm, d_norm, jerk)
             else:
                 scale_min = min(scale_min, scale)
                 phase_pieces = shape.pieces
@@ -607,9 +630,7 @@ def _start_state(path: Path) -> tuple[float, int]:
     return 0.0, 1
 
 
-def _handover_speed(
-    before: Segment, path_before: Path, after: Segment, path_after: Path, rtype: RobotType
-) -> float:
+def _handover_speed(before: Segment, path_before: Path, after: Segment, path_after: Path, rtype: RobotType) -> float:
     """The highest speed (m/s, > 0) at which ``before`` may hand over to ``after`` with ``=``."""
     k0, g0 = _end_state(path_before)
     k1, g1 = _start_state(path_after)

@@ -1,0 +1,330 @@
+"""Speed profiles: physical limits, exact ends, control-string shapes, hand-overs, determinism.
+
+Numerical tolerances (stated once, used throughout):
+* limits (wheel speed, wheel acceleration, jerk): relative 1e-6 plus 1e-9 absolute, for floating
+  point rounding only: the profiles are exact cubics sampled, not integrated;
+* speeds compared at interval boundaries: 2e-4 m/s, since those are interpolated between samples
+  5 ms apart (with a = 0 at the boundary and jerk <= 4 m/s^3, the error is below 1e-4 m/s).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ccr.optimize.control import SPEED_STEP, parse_control
+from ccr.optimize.motion import PROFILE_STEP, Profile
+from ccr.optimize.path import Path, PathPiece
+from ccr.optimize.profiles import (
+    CONTROL_PERIOD,
+    joint_speed_limit,
+    profile_chain,
+    profile_segment,
+    wheel_speed_limit,
+)
+from ccr.optimize.paths import sigma_max
+from ccr.timeline.ir import Pose, RobotType, Segment, SpeedSettings, StraightSpec, WaitSpec
+from ccr.timeline.robot_types import EV3, HUMAN
+
+REL = 1e-6
+ABS = 1e-9
+V_TOL = 2e-4
+
+#: More examples for a deeper run: ``CCR_PROFILE_EXAMPLES=500 pytest tests/optimize/test_profiles.py``.
+PROPS = settings(
+    max_examples=int(os.environ.get("CCR_PROFILE_EXAMPLES", "40")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+
+
+def _segment(control: str | None, speed: SpeedSettings, index: int = 0, kind: str = "move") -> Segment:
+    return Segment("nille", index, kind, None, Pose(0, 0, 0), Pose(0, 1, 0), StraightSpec(1.0, 1), speed, control)
+
+
+def _wait(index: int, duration: float) -> Segment:
+    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    return Segment("nille", index, "wait", None, Pose(0, 0, 0), Pose(0, 0, 0), WaitSpec(duration), sp)
+
+
+def _line(length: float, gear: int = 1) -> Path:
+    return Path(Pose(0, 0, 0), (PathPiece(gear, length, 0.0, 0.0),))  # type: ignore[arg-type]
+
+
+def _arc(radius: float, degrees: float, side: float = 1.0) -> Path:
+    k = side / radius
+    return Path(Pose(0, 0, 0), (PathPiece(1, radius * math.radians(degrees), k, k),))
+
+
+@st.composite
+def speeds(draw: st.DrawFn, rtype: RobotType = EV3) -> SpeedSettings:
+    v = draw(st.floats(0.05, 1.0)) * rtype.max_speed
+    a = draw(st.floats(0.1, 1.0)) * rtype.max_acceleration
+    d = draw(st.floats(0.1, 1.0)) * rtype.max_acceleration
+    return SpeedSettings(v, a, d)
+
+
+@st.composite
+def paths(draw: st.DrawFn, rtype: RobotType = EV3, cusps: bool = True, jumps: bool = False) -> Path:
+    """Lines, arcs and clothoids within the type's curvature and curvature-rate bounds."""
+    k_max = rtype.max_curvature
+    s_max = sigma_max(rtype)
+    n_phases = draw(st.integers(1, 3)) if cusps else 1
+    gear = draw(st.sampled_from([1, -1]))
+    pieces: list[PathPiece] = []
+    for _ in range(n_phases):
+        k = draw(st.floats(-k_max, k_max)) if draw(st.booleans()) else 0.0
+        for _ in range(draw(st.integers(1, 4))):
+            kind = draw(st.sampled_from(["hold", "clothoid", "clothoid", "jump"] if jumps else ["hold", "clothoid"]))
+            if kind == "jump":
+                k = draw(st.floats(-k_max, k_max))
+                kind = "hold"
+            if kind == "hold":
+                pieces.append(PathPiece(gear, draw(st.floats(0.02, 2.0)), k, k))  # type: ignore[arg-type]
+            else:
+                k1 = draw(st.floats(-k_max, k_max))
+                length = max(abs(k1 - k) / s_max, draw(st.floats(0.02, 1.5)))
+                pieces.append(PathPiece(gear, length, k, k1))  # type: ignore[arg-type]
+                k = k1
+        gear = -gear  # type: ignore[assignment]
+    return Path(Pose(0, 0, 0), tuple(pieces))
+
+
+controls = st.one_of(st.none(), st.text(alphabet="+-_!=", min_size=1, max_size=14))
+
+
+def _check_limits(path: Path, prof: Profile, rtype: RobotType, skip_jumps: bool = True) -> None:
+    """Every sample within the wheel speed, wheel acceleration and path jerk limits."""
+    assert prof.t[0] == 0.0 and prof.s[0] == 0.0
+    assert prof.s[-1] == path.length
+    assert np.all(np.diff(prof.s) >= 0.0)
+    assert np.all(prof.v >= 0.0)
+    dt = np.diff(prof.t)
+    assert np.all(dt <= PROFILE_STEP + 1e-12) and np.all(dt > 0.0)
+    half_b = rtype.track_width / 2.0
+    smp = path.sample(prof.s)
+    k = np.abs(smp.curvature)
+    wheel = prof.v * (1.0 + k * half_b)
+    assert wheel.max() <= rtype.max_speed * (1 + REL) + ABS
+    # Curvature rate at each sample (piece lookup), for the v^2 sigma term of the wheel acceleration.
+    sigma = np.zeros_like(prof.s)
+    edges = np.cumsum([0.0] + [p.length for p in path.pieces])
+    near_jump = np.zeros(prof.s.shape, dtype=bool)
+    for i, piece in enumerate(path.pieces):
+        if piece.length > 0:
+            inside = (prof.s >= edges[i]) & (prof.s <= edges[i + 1])
+            sigma[inside] = np.maximum(sigma[inside], abs(piece.k_end - piece.k_start) / piece.length)
+        if i > 0 and abs(path.pieces[i - 1].k_end - piece.k_start) > 1e-9:
+            near_jump |= np.abs(prof.s - edges[i]) < 0.01
+    wheel_acc = np.abs(prof.a) * (1.0 + k * half_b) + prof.v**2 * sigma * half_b
+    ok = wheel_acc <= rtype.max_acceleration * (1 + REL) + ABS
+    if skip_jumps:
+        ok |= near_jump
+    assert ok.all(), f"wheel acceleration {wheel_acc[~ok].max()} > {rtype.max_acceleration}"
+    jerk = np.abs(np.diff(prof.a)) / dt
+    assert jerk.max() <= rtype.max_jerk * (1 + REL) + ABS
+
+
+@PROPS
+@given(paths(), speeds(), controls)
+def test_every_sample_within_limits(path: Path, speed: SpeedSettings, control: str | None) -> None:
+    res = profile_segment(_segment(control, speed), path, EV3)
+    _check_limits(path, res.profile, EV3)
+    assert res.profile.end_speed == 0.0
+
+
+@PROPS
+@given(paths(HUMAN), speeds(HUMAN), controls)
+def test_limits_hold_for_the_human_type(path: Path, speed: SpeedSettings, control: str | None) -> None:
+    _check_limits(path, profile_segment(_segment(control, speed), path, HUMAN).profile, HUMAN)
+
+
+@PROPS
+@given(paths(jumps=True, cusps=False), speeds())
+def test_curvature_jumps_while_moving_are_followable(path: Path, speed: SpeedSettings) -> None:
+    prof = profile_segment(_segment(None, speed), path, EV3).profile
+    edges = np.cumsum([p.length for p in path.pieces])
+    for i in range(1, len(path.pieces)):
+        before, after = path.pieces[i - 1], path.pieces[i]
+        cap = joint_speed_limit(EV3, before.k_end, after.k_start)
+        if math.isfinite(cap):
+            v_at = float(np.interp(edges[i - 1], prof.s, prof.v))
+            assert v_at <= cap + V_TOL
+
+
+@PROPS
+@given(paths(), speeds(), controls)
+def test_stops_at_every_cusp(path: Path, speed: SpeedSettings, control: str | None) -> None:
+    prof = profile_segment(_segment(control, speed), path, EV3).profile
+    for s0, _s1, _g in path.phases()[1:]:
+        i = int(np.argmin(np.abs(prof.s - s0)))
+        # Within one 5 ms sample of the standstill a jerk-limited start has reached J t^2/2 at most.
+        assert prof.v[i] <= EV3.max_jerk * PROFILE_STEP**2
+
+
+@PROPS
+@given(paths(), speeds(), controls)
+def test_deterministic(path: Path, speed: SpeedSettings, control: str | None) -> None:
+    a = profile_segment(_segment(control, speed), path, EV3).profile
+    b = profile_segment(_segment(control, speed), path, EV3).profile
+    for x, y in ((a.t, b.t), (a.s, b.s), (a.v, b.v), (a.a, b.a)):
+        assert np.array_equal(x, y)
+
+
+shaped = st.text(alphabet="+-_x!", min_size=1, max_size=12).filter(lambda c: any(ch in "+-" for ch in c[1:-1] or c))
+
+
+@PROPS
+@given(st.floats(1.0, 8.0), shaped, st.floats(0.3, 1.0))
+def test_speed_follows_the_string(length: float, control: str, fraction: float) -> None:
+    speed = SpeedSettings(fraction * EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment(control, speed), _line(length), EV3)
+    prof = res.profile
+    plan = parse_control(control)
+    assert len(res.intervals) == len(plan.intervals)
+    top = wheel_speed_limit(EV3, 0.0)
+    for (t0, t1, kind), level_before, level_after in zip(
+        res.intervals, (0, *plan.levels[:-1]), plan.levels, strict=True
+    ):
+        inside = (prof.t >= t0) & (prof.t <= t1)
+        v0, v1 = (float(x) for x in prof.at(np.array([t0, t1]))[1])
+        vs = prof.v[inside]
+        if kind == "rise":
+            assert np.all(np.diff(vs) >= -V_TOL) and v1 >= v0 - V_TOL
+            if speed.max_speed * SPEED_STEP**level_after <= top and res.scale == 1.0:
+                assert v1 == pytest.approx(v0 * SPEED_STEP, abs=V_TOL)
+        elif kind == "fall":
+            assert np.all(np.diff(vs) <= V_TOL) and v1 <= v0 + V_TOL
+            if speed.max_speed * SPEED_STEP**level_before <= top and res.scale == 1.0:
+                assert v1 == pytest.approx(v0 / SPEED_STEP, abs=V_TOL)
+        elif kind == "hold":
+            assert np.ptp(vs) <= V_TOL if vs.size else True
+        else:  # a jump: down to a standstill and back to the same speed
+            assert v1 == pytest.approx(v0, abs=V_TOL)
+            assert vs.min() <= V_TOL
+
+
+@PROPS
+@given(
+    st.floats(1.0, 8.0),
+    st.text(alphabet="+-_", min_size=1, max_size=8).filter(lambda b: "+" in b or "-" in b),
+    st.floats(0.5, 1.0),
+)
+def test_trailing_bang_brakes_at_the_maximum(length: float, body: str, fraction: float) -> None:
+    speed = SpeedSettings(fraction * EV3.max_speed, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment(body + "_!", speed), _line(length), EV3)
+    prof = res.profile
+    t_end = res.intervals[-1][1]
+    ramp = prof.t >= t_end
+    v_end = float(prof.at(np.array([t_end]))[1][0])
+    d_max = EV3.max_acceleration
+    if v_end >= d_max**2 / EV3.max_jerk + 0.01:
+        # Long enough for the deceleration to reach its bound: a plateau at -max.
+        assert prof.a[ramp].min() == pytest.approx(-d_max, rel=1e-9)
+    assert prof.a[ramp].min() >= -d_max * (1 + REL)
+    # "As late as possible": the braking takes the shortest time a jerk-limited stop can.
+    shortest = (
+        v_end / d_max + d_max / EV3.max_jerk
+        if v_end >= d_max**2 / EV3.max_jerk
+        else 2 * math.sqrt(v_end / EV3.max_jerk)
+    )
+    assert prof.duration - t_end == pytest.approx(shortest, abs=2 * PROFILE_STEP)
+
+
+def test_unshaped_straight_is_one_time_optimal_ruckig_move() -> None:
+    speed = SpeedSettings(EV3.max_speed, EV3.max_acceleration, EV3.max_acceleration)
+    prof = profile_segment(_segment(None, speed), _line(3.0), EV3).profile
+    v, a, j = EV3.max_speed, EV3.max_acceleration, EV3.max_jerk
+    ramp = v / a + a / j
+    assert prof.duration == pytest.approx(ramp + 3.0 / v, rel=1e-9)
+
+
+def test_bang_string_jumps_eight_times() -> None:
+    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment("!!!!!!!!!!", sp), _line(4.0), EV3)
+    prof = res.profile
+    slow = prof.v < 0.01
+    stops = np.sum(slow[1:] & ~slow[:-1])
+    assert stops == 9  # eight dips and the final stop
+    assert prof.a.max() == pytest.approx(EV3.max_acceleration)
+
+
+def test_too_fast_strings_warn_and_clamp() -> None:
+    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment("+++++!", sp), _line(4.0), EV3)
+    assert [d.code for d in res.diagnostics] == ["limit"]
+    assert res.profile.v.max() <= EV3.max_speed * (1 + REL)
+
+
+def test_short_moves_scale_the_string_down() -> None:
+    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment("++--", sp), _line(0.1), EV3)
+    assert res.scale < 1.0
+    assert any("scaled down" in d.message for d in res.diagnostics)
+    _check_limits(_line(0.1), res.profile, EV3)
+
+
+def _chain_case(controls_: list[str | None], paths_: list[Path | None], stops: list[bool] | None = None):  # type: ignore[no-untyped-def]
+    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    segs = [
+        _wait(i, 1.0) if p is None else _segment(c, sp, i)
+        for i, (c, p) in enumerate(zip(controls_, paths_, strict=True))
+    ]
+    return profile_chain(segs, paths_, EV3, stops or [False] * len(segs))
+
+
+def test_reference_equals_chain() -> None:
+    """moveTo "=" / circleRight(1, 90) "=" / moveTo "=": no stop at either joint."""
+    straight, arc, after = _line(3.0), _arc(1.0, 90.0), _line(2.0)
+    profs, notes = _chain_case(["==", "==", "=="], [straight, arc, after])
+    assert notes == []
+    assert profs[0].end_speed > 0.0 and profs[1].end_speed > 0.0 and profs[2].end_speed == 0.0
+    assert profs[1].v[0] == profs[0].end_speed and profs[2].v[0] == profs[1].end_speed
+    # The wheel speed step at each curvature jump stays within one control period's acceleration.
+    step = profs[0].end_speed * 1.0 * EV3.track_width / 2.0
+    assert step <= EV3.max_acceleration * CONTROL_PERIOD * (1 + REL)
+
+
+def test_tight_joint_slows_the_hand_over() -> None:
+    tight = _arc(EV3.min_turn_radius, 90.0)
+    profs, _ = _chain_case(["==", "=="], [_line(2.0), tight])
+    cap = joint_speed_limit(EV3, 0.0, 1.0 / EV3.min_turn_radius)
+    assert 0.0 < profs[0].end_speed <= cap * (1 + REL)
+
+
+def test_handover_needs_both_ends_and_no_barrier_or_wait() -> None:
+    a, b = _line(2.0), _line(2.0)
+    assert _chain_case(["==", "__"], [a, b])[0][0].end_speed == 0.0
+    assert _chain_case(["==", "=="], [a, b], [True, False])[0][0].end_speed == 0.0
+    profs, _ = _chain_case(["==", None, "=="], [a, None, b])
+    assert profs[0].end_speed == 0.0 and profs[1].duration == pytest.approx(1.0, abs=PROFILE_STEP)
+    # A gear change at the joint is a cusp: stop.
+    assert _chain_case(["==", "=="], [a, _line(2.0, -1)])[0][0].end_speed == 0.0
+
+
+@PROPS
+@given(st.lists(st.tuples(paths(cusps=False), controls), min_size=2, max_size=4))
+def test_equals_joints_are_above_zero_and_continuous(items: list[tuple[Path, str | None]]) -> None:
+    paths_ = [p for p, _ in items]
+    ctrls = [c for _, c in items]
+    profs, _ = _chain_case(ctrls, paths_)
+    for i in range(len(items) - 1):
+        linked = (
+            parse_control(ctrls[i]).end == "handover"
+            and parse_control(ctrls[i + 1]).start == "carry"
+            and paths_[i].pieces[-1].gear == paths_[i + 1].pieces[0].gear
+        )
+        if linked:
+            assert profs[i].end_speed > 0.0
+            assert profs[i + 1].v[0] == profs[i].end_speed
+            cap = joint_speed_limit(EV3, paths_[i].pieces[-1].k_end, paths_[i + 1].pieces[0].k_start)
+            assert profs[i].end_speed <= cap * (1 + REL)
+        else:
+            assert profs[i].end_speed == 0.0
+    for path, prof in zip(paths_, profs, strict=True):
+        _check_limits(path, prof, EV3)
