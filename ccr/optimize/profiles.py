@@ -26,6 +26,7 @@ step is at most what the motor can follow in one 20 ms control period,
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -399,10 +400,9 @@ def _optimal_phase(
         if high > low + 1e-12:
             ts, vs = _sample_pieces(trial, va)
             if np.any(np.interp(grid[between] - sa, ts, vs) > lim_at[between] * (1.0 + 1e-9)):
-                try:
+                # If even that is infeasible, the crossing is within rounding: keep the first.
+                with contextlib.suppress(RuntimeError, RuckigError):
                     trial = _joined(va, vb, sb - sa, low, amax, dmax, jerk)
-                except (RuntimeError, RuckigError):
-                    pass  # keep the first trial: the crossing is within rounding of the curve
         pieces.extend(trial)
     return pieces, v1
 

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from ccr.optimize.control import SPEED_STEP, parse_control
 from ccr.optimize.motion import PROFILE_STEP, Profile
 from ccr.optimize.path import Path, PathPiece
+from ccr.optimize.paths import sigma_max
 from ccr.optimize.profiles import (
     CONTROL_PERIOD,
     joint_speed_limit,
@@ -27,7 +28,6 @@ from ccr.optimize.profiles import (
     profile_segment,
     wheel_speed_limit,
 )
-from ccr.optimize.paths import sigma_max
 from ccr.timeline.ir import Pose, RobotType, Segment, SpeedSettings, StraightSpec, WaitSpec
 from ccr.timeline.robot_types import EV3, HUMAN
 
