@@ -32,6 +32,7 @@ only through its release time) and the barriers reachable backwards from the que
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -168,24 +169,41 @@ class TimingNetwork:
             r: np.array([0.0 if st.is_barrier else st.nominal for st in c], dtype=np.float64)
             for r, c in self.chains.items()
         }
-        self.lo: dict[str, FloatArray] = {}
-        self.hi: dict[str, FloatArray] = {}
-        for r, c in self.chains.items():
-            e = self.drift[r]
-            band = np.array(
-                [0.0 if st.is_barrier or (not st.drifts and not wait_drift) else e for st in c],
+        # Which steps drift: timed steps, and waits only when asked (they run on the robot's clock).
+        self._band_mask: dict[str, FloatArray] = {
+            r: np.array(
+                [0.0 if st.is_barrier or (not st.drifts and not wait_drift) else 1.0 for st in c],
                 dtype=np.float64,
             )
+            for r, c in self.chains.items()
+        }
+        self._set_bands()
+
+    def _set_bands(self) -> None:
+        """Derive the duration bands and their prefix sums from ``drift``."""
+        self.lo: dict[str, FloatArray] = {}
+        self.hi: dict[str, FloatArray] = {}
+        for r in self.robots:
+            band = self._band_mask[r] * self.drift[r]
             self.lo[r] = self.nominal_d[r] * (1.0 - band)
             self.hi[r] = self.nominal_d[r] * (1.0 + band)
         self._plo = {r: np.concatenate([[0.0], np.cumsum(v)]) for r, v in self.lo.items()}
         self._phi = {r: np.concatenate([[0.0], np.cumsum(v)]) for r, v in self.hi.items()}
+        for name in ("nominal", "earliest", "latest"):
+            self.__dict__.pop(name, None)
 
     # --- derived networks ---------------------------------------------------------------------
 
     def with_drift(self, drift: Mapping[str, float] | float) -> TimingNetwork:
-        """The same chains and barriers under another drift."""
-        return TimingNetwork(self.chains, self.participants, drift, self.wait_drift)
+        """The same chains and barriers under another drift (shares the structure: cheap)."""
+        other = copy.copy(self)
+        other.__dict__ = dict(self.__dict__)
+        if isinstance(drift, Mapping):
+            other.drift = {r: float(drift.get(r, self.drift[r])) for r in self.robots}
+        else:
+            other.drift = dict.fromkeys(self.robots, float(drift))
+        other._set_bands()
+        return other
 
     # --- simulation (max-plus) ----------------------------------------------------------------
 
