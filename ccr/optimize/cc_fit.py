@@ -51,10 +51,8 @@ _GL_X = (_GL_X + 1.0) / 2.0
 _GL_W = _GL_W / 2.0
 #: The NLP sees bounds shrunk by this factor so that solver tolerances never overshoot them.
 _MARGIN = 1e-7
-#: Warm-start candidates tried before giving up (shortest first), and how much longer than the
-#: shortest a candidate word may be to be worth a try.
+#: Warm-start candidate words tried before giving up (shortest first).
 _MAX_CANDIDATES = 4
-_CANDIDATE_SLACK = 1.15
 #: A fit is accepted only if its emitted pieces end this close to the target (m, rad).
 _ACCEPT_POS = 1e-4
 _ACCEPT_YAW = math.radians(0.01)
@@ -303,9 +301,6 @@ def candidate_words(rel: tuple[float, float, float], mode: str, radius: float) -
         words = reeds_shepp_words(rel, radius)
     else:
         words = dubins_words(rel, radius, 1 if mode == "forward" else -1)
-    if not words:
-        return []
-    best = words[0].length
     return words[:_MAX_CANDIDATES]
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -32,7 +33,7 @@ def assert_feasible(path: Path, k_max: float, sigma_max: float, grid: float = 1e
     for p in pieces:
         assert abs(p.k_start) <= k_max + tol_k and abs(p.k_end) <= k_max + tol_k, p
         assert abs(p.k_end - p.k_start) <= sigma_max * p.length * (1 + 1e-9) + 1e-12, p
-    for a, b in zip(pieces, pieces[1:]):
+    for a, b in itertools.pairwise(pieces):
         if a.gear == b.gear:  # no cusp between them: the robot does not stop
             assert abs(a.k_end - b.k_start) < 1e-6, (a, b)
     if path.length > 0.0:
