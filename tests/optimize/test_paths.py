@@ -52,7 +52,7 @@ def test_sigma_max_derivation_for_ev3() -> None:
     expected = EV3.max_acceleration / (EV3.track_width * v * v)
     assert sigma_max(EV3) == pytest.approx(expected)
     assert 40.0 < sigma_max(EV3) < 45.0
-    assert K_MAX == pytest.approx(4.0)
+    assert pytest.approx(4.0) == K_MAX
 
 
 @pytest.mark.parametrize("gear", [1, -1])
