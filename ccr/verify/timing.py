@@ -570,8 +570,8 @@ def _measure(
         before_seg = max(0, first_s.segment)
     span_f = closest.span_a if a_first else closest.span_b
     span_s = closest.span_b if a_first else closest.span_a
-    t_start = min(min(h.ta[0] for h in group), min(h.tb[0] for h in group))
-    t_end = max(max(h.ta[1] for h in group), max(h.tb[1] for h in group))
+    t_start = min(*(h.ta[0] for h in group), *(h.tb[0] for h in group))
+    t_end = max(*(h.ta[1] for h in group), *(h.tb[1] for h in group))
     return Conflict(
         index=k,
         first=first,

@@ -1,0 +1,130 @@
+"""Export the timing model in TChecker's text format, for the open-source ``tck-reach``.
+
+``export_tchecker(plan, timeline, drift, conflicts, path)`` writes the network of
+:func:`ccr.verify.uppaal.build_ta_model` (same locations, same integer bounds in 10 ms quanta):
+
+- one process per robot, clocks ``x_<robot>`` and the show clock ``T``;
+- a barrier ``b``: entering it does ``arr_b=arr_b+1`` into a committed location ``C<b>``; with
+  ``arr_b<N`` it goes on to wait in ``W<b>``; the release is the n-party synchronisation
+  ``sync:R1@go_b:...:Rn@go_b`` of the last arriver (still in committed ``C<b>``, guard
+  ``arr_b==N``) and everyone waiting, so it happens at the last arrival;
+- each conflict ``k`` gets an observer process ``obs_k`` whose location ``hit`` carries the label
+  ``conflict_k``; it moves there by the synchronisation ``sync:A@c_k:B@c_k:obs_k@c_k`` of self
+  loops ``provided: x>0`` on both robots' conflict locations: both inside for a positive time.
+
+``tck-reach -a reach -l conflict_3 model.tck`` answers ``REACHABLE false`` when CCR's verdict that
+conflict 3 cannot happen holds in the (slightly coarser, integer) model, ``true`` otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ccr.verify.uppaal import TAModel, build_ta_model
+
+if TYPE_CHECKING:
+    from ccr.timeline.plan import Plan
+    from ccr.timeline.timeline import Timeline
+    from ccr.verify.timing import Conflict
+
+__all__ = ["export_tchecker", "tchecker_text"]
+
+
+def tchecker_text(model: TAModel, name: str = "ccr_show") -> str:
+    """The TChecker document of ``model``."""
+    out = [
+        f"# CCR timing model; clock bounds in units of {model.quantum * 1000:g} ms, rounded outwards",
+        f"system:{name}",
+        "",
+        "event:tau",
+    ]
+    for b in sorted(model.barriers):
+        out.append(f"event:go_{b}")
+    for k, *_ in model.conflicts:
+        out.append(f"event:c_{k}")
+    out.append("")
+    out.append("clock:1:T")
+    for r in model.robots:
+        out.append(f"clock:1:x_{model.idents[r]}")
+    for b, n in sorted(model.barriers.items()):
+        out.append(f"int:1:0:{n}:0:arr_{b}")
+    syncs: dict[int, list[str]] = {b: [] for b in model.barriers}
+    for r in model.robots:
+        p = model.idents[r]
+        x = f"x_{p}"
+        locs = model.chains[r]
+        out.append("")
+        out.append(f"process:{p}")
+
+        def entry(k: int) -> str:
+            loc = locs[k]
+            return f"E{loc.barrier}" if loc.kind == "barrier" else loc.name
+
+        init = entry(0)
+        lines_loc: list[str] = []
+        lines_edge: list[str] = []
+        for k, loc in enumerate(locs):
+            attrs = []
+            if loc.kind == "timed":
+                attrs.append(f"invariant: {x}<={loc.hi}")
+            if loc.kind == "done":
+                attrs.append("labels: done")
+            if loc.name == init:
+                attrs.insert(0, "initial:")
+            braces = f"{{{' : '.join(attrs)}}}" if attrs else ""
+            lines_loc.append(f"location:{p}:{loc.name}{braces}")
+            if loc.kind == "barrier":
+                b = loc.barrier
+                assert b is not None
+                n = model.barriers[b]
+                e_init = "initial: : " if f"E{b}" == init else ""
+                lines_loc.append(f"location:{p}:E{b}{{{e_init}committed:}}")
+                lines_loc.append(f"location:{p}:C{b}{{committed:}}")
+                nxt = entry(k + 1)
+                lines_edge.append(f"edge:{p}:E{b}:C{b}:tau{{do: arr_{b}=arr_{b}+1}}")
+                lines_edge.append(f"edge:{p}:C{b}:{loc.name}:tau{{provided: arr_{b}<{n}}}")
+                lines_edge.append(
+                    f"edge:{p}:C{b}:{nxt}:go_{b}{{provided: arr_{b}=={n} : do: arr_{b}=0; {x}=0}}"
+                )
+                lines_edge.append(f"edge:{p}:{loc.name}:{nxt}:go_{b}{{do: {x}=0}}")
+                syncs[b].append(p)
+            elif loc.kind == "timed":
+                lines_edge.append(
+                    f"edge:{p}:{loc.name}:{entry(k + 1)}:tau{{provided: {x}>={loc.lo} : do: {x}=0}}"
+                )
+            for c in loc.conflicts:
+                lines_edge.append(f"edge:{p}:{loc.name}:{loc.name}:c_{c}{{provided: {x}>0}}")
+        out.extend(lines_loc)
+        out.extend(lines_edge)
+    for k, a, _la, b, _lb in model.conflicts:
+        out.append("")
+        out.append(f"process:obs_{k}")
+        out.append(f"location:obs_{k}:idle{{initial:}}")
+        out.append(f"location:obs_{k}:hit{{labels: conflict_{k}}}")
+        out.append(f"edge:obs_{k}:idle:hit:c_{k}")
+    out.append("")
+    for b in sorted(syncs):
+        if syncs[b]:
+            out.append("sync:" + ":".join(f"{p}@go_{b}" for p in syncs[b]))
+    for k, a, _la, b, _lb in model.conflicts:
+        ia, ib = model.idents[a], model.idents[b]
+        out.append(f"sync:{ia}@c_{k}:{ib}@c_{k}:obs_{k}@c_{k}")
+    return "\n".join(out) + "\n"
+
+
+def export_tchecker(
+    plan: Plan,
+    timeline: Timeline,
+    drift: float,
+    conflicts: Sequence[Conflict],
+    path: str | Path,
+) -> TAModel:
+    """Write the TChecker model of ``plan`` under ``drift`` with a label per conflict."""
+    from ccr.verify.timing import build_network
+
+    net, _ = build_network(plan, timeline, drift)
+    model = build_ta_model(net, conflicts)
+    Path(path).write_text(tchecker_text(model), encoding="utf-8")
+    return model
