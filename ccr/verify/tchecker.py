@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ccr.verify.uppaal import TAModel, build_ta_model
+from ccr.verify.uppaal import TALocation, TAModel, build_ta_model
 
 if TYPE_CHECKING:
     from ccr.timeline.plan import Plan
@@ -58,7 +58,7 @@ def tchecker_text(model: TAModel, name: str = "ccr_show") -> str:
         out.append("")
         out.append(f"process:{p}")
 
-        def entry(k: int) -> str:
+        def entry(k: int, locs: list[TALocation] = locs) -> str:
             loc = locs[k]
             return f"E{loc.barrier}" if loc.kind == "barrier" else loc.name
 
@@ -76,8 +76,9 @@ def tchecker_text(model: TAModel, name: str = "ccr_show") -> str:
             braces = f"{{{' : '.join(attrs)}}}" if attrs else ""
             lines_loc.append(f"location:{p}:{loc.name}{braces}")
             if loc.kind == "barrier":
-                b = loc.barrier
-                assert b is not None
+                bar = loc.barrier
+                assert bar is not None
+                b = bar
                 n = model.barriers[b]
                 e_init = "initial: : " if f"E{b}" == init else ""
                 lines_loc.append(f"location:{p}:E{b}{{{e_init}committed:}}")
@@ -98,18 +99,18 @@ def tchecker_text(model: TAModel, name: str = "ccr_show") -> str:
                 lines_edge.append(f"edge:{p}:{loc.name}:{loc.name}:c_{c}{{provided: {x}>0}}")
         out.extend(lines_loc)
         out.extend(lines_edge)
-    for k, a, _la, b, _lb in model.conflicts:
+    for k, *_ in model.conflicts:
         out.append("")
         out.append(f"process:obs_{k}")
         out.append(f"location:obs_{k}:idle{{initial:}}")
         out.append(f"location:obs_{k}:hit{{labels: conflict_{k}}}")
         out.append(f"edge:obs_{k}:idle:hit:c_{k}")
     out.append("")
-    for b in sorted(syncs):
-        if syncs[b]:
-            out.append("sync:" + ":".join(f"{p}@go_{b}" for p in syncs[b]))
-    for k, a, _la, b, _lb in model.conflicts:
-        ia, ib = model.idents[a], model.idents[b]
+    for bi in sorted(syncs):
+        if syncs[bi]:
+            out.append("sync:" + ":".join(f"{p}@go_{bi}" for p in syncs[bi]))
+    for k, ra, _la, rb, _lb in model.conflicts:
+        ia, ib = model.idents[ra], model.idents[rb]
         out.append(f"sync:{ia}@c_{k}:{ib}@c_{k}:obs_{k}@c_{k}")
     return "\n".join(out) + "\n"
 

@@ -165,9 +165,9 @@ def _robot_steps(plan: Plan, timeline: Timeline, rp: RobotPlan) -> _RobotModel:
     """Chain steps of one robot: cells of its moves, exact waits, its barriers in order."""
     name = rp.name
     bars: dict[int, list[int]] = {}
-    for b in timeline.barriers:
-        if name in b.robots:
-            bars.setdefault(b.segments_before(name), []).append(b.index)
+    for bar in timeline.barriers:
+        if name in bar.robots:
+            bars.setdefault(bar.segments_before(name), []).append(bar.index)
     steps: list[Step] = []
     seg_of: list[int] = []
     cell_step: list[int] = []

@@ -196,8 +196,9 @@ def uppaal_xml(model: TAModel) -> str:
         for k, loc in enumerate(locs):
             if loc.kind != "barrier":
                 continue
-            b = loc.barrier
-            assert b is not None
+            bar = loc.barrier
+            assert bar is not None
+            b = bar
             e_id, c_id = f"{ident}_E{b}", f"{ident}_C{b}"
             extra.append(_loc_xml(e_id, f"E{b}", None, True))
             extra.append(_loc_xml(c_id, f"C{b}", None, True))
@@ -231,14 +232,14 @@ def uppaal_xml(model: TAModel) -> str:
     queries = [
         (f"A[] (deadlock imply ({all_done}))", "no deadlock except a finished show"),
     ]
-    for k, a, la, b, lb in model.conflicts:
-        ia, ib = model.idents[a], model.idents[b]
+    for k, ra, la, rb, lb in model.conflicts:
+        ia, ib = model.idents[ra], model.idents[rb]
         in_a = " || ".join(f"{ia}.{n}" for n in la)
         in_b = " || ".join(f"{ib}.{n}" for n in lb)
         queries.append(
             (
                 f"A[] not (({in_a}) && ({in_b}) && {ia}.x > 0 && {ib}.x > 0)",
-                f"conflict {k}: {a} and {b} never inside these places at once",
+                f"conflict {k}: {ra} and {rb} never inside these places at once",
             )
         )
     queries.append((f"sup{{not ({all_done})}}: T", f"latest finish, in units of {q:g} s"))
