@@ -380,10 +380,20 @@ def _optimal_phase(
         anchors.append((length, v1))
     else:
         anchors[-1] = (length, v1)
+    # Grid rounding can leave neighbouring anchors a hair inconsistent; a backward and a forward
+    # pass make every join feasible with the limits Ruckig will use (speeds only ever drop).
+    last = len(anchors) - 1
+    for idx in range(last - 1, 0, -1):
+        (sa, va), (sb, vb) = anchors[idx], anchors[idx + 1]
+        dmax = d_end if idx == last - 1 else d_mid
+        if va > vb:
+            brake = float(_reachable_speed(vb, np.array([sb - sa]), dmax, jerk)[0])
+            anchors[idx] = (sa, min(va, max(vb, brake * (1.0 - 1e-9))))
     pieces: list[tuple[float, float]] = []
     for idx in range(len(anchors) - 1):
         (sa, va), (sb, vb) = anchors[idx], anchors[idx + 1]
         if sb - sa <= _TINY:
+            anchors[idx + 1] = (sb, va)
             continue
         between = (grid > sa + 1e-12) & (grid < sb - 1e-12)
         low = float(np.min(lim_at[between])) if between.any() else min(va, vb)
@@ -392,6 +402,13 @@ def _optimal_phase(
             continue
         amax = a_start if idx == 0 else a_mid
         dmax = d_end if idx == len(anchors) - 2 else d_mid
+        if vb > va:
+            # Rounding in the envelope can leave a climb a hair out of reach: take what is
+            # reachable (the next join then starts from it, which only makes it easier).
+            reach = float(_reachable_speed(va, np.array([sb - sa]), amax, jerk)[0])
+            if reach < vb:
+                vb = max(va, reach * (1.0 - 1e-9))
+                anchors[idx + 1] = (sb, vb)
         # First try Ruckig with the ends' own speeds allowed throughout (usually the limit curve
         # is far above the transition) and check it against the limit at every grid point; if it
         # crosses the curve, keep to the lowest limit between the anchors instead.
@@ -404,7 +421,7 @@ def _optimal_phase(
                 with contextlib.suppress(RuntimeError, RuckigError):
                     trial = _joined(va, vb, sb - sa, low, amax, dmax, jerk)
         pieces.extend(trial)
-    return pieces, v1
+    return pieces, anchors[-1][1]
 
 
 def _joined(
