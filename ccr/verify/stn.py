@@ -372,10 +372,13 @@ class TimingNetwork:
         red = self._reduce(events)
         dbm = red.dbm.copy()
         u1, v1 = red.node[(a, p1)], red.node[(b, q1)]
+        # Open intervals meet iff each starts before the other ends and neither is empty.
         if q2 is not None:
             dbm.constrain(u1, red.node[(b, q2)], 0.0, strict=True)
+            dbm.constrain(v1, red.node[(b, q2)], 0.0, strict=True)
         if p2 is not None:
             dbm.constrain(v1, red.node[(a, p2)], 0.0, strict=True)
+            dbm.constrain(u1, red.node[(a, p2)], 0.0, strict=True)
         found = _search_feasible(dbm, red.barriers)
         if found is None:
             return None

@@ -1,0 +1,9 @@
+from ccr import *
+
+scene(width=12, depth=12)
+a = robot("A", color(255, 0, 0))
+b = robot("B", color(0, 0, 255))
+initialPose(a, -5, 6, east)
+initialPose(b, 0, 0.1, north)
+move(a, 10)
+move(b, 11)

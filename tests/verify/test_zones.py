@@ -1,0 +1,72 @@
+"""The zone-graph checker and the temporal-network analysis agree on random small shows."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ccr.verify.stn import Step, TimingNetwork
+from ccr.verify.zones import explore
+
+
+@st.composite
+def networks(draw: st.DrawFn) -> TimingNetwork:
+    """2-3 robots, up to 4 timed steps each, barriers over random subsets in script order."""
+    n = draw(st.integers(2, 3))
+    robots = ["A", "B", "C"][:n]
+    chains: dict[str, list[Step]] = {r: [] for r in robots}
+    barriers: dict[int, tuple[str, ...]] = {}
+    for _ in range(draw(st.integers(2, 6))):
+        if draw(st.booleans()) and len(barriers) < 3:
+            parts = draw(st.lists(st.sampled_from(robots), min_size=2, max_size=n, unique=True))
+            k = len(barriers)
+            barriers[k] = tuple(parts)
+            for r in parts:
+                chains[r].append(Step(barrier=k))
+        else:
+            r = draw(st.sampled_from(robots))
+            if sum(not s.is_barrier for s in chains[r]) < 4:
+                chains[r].append(Step(float(draw(st.integers(0, 6))), drifts=draw(st.booleans())))
+    drift = draw(st.sampled_from([0.0, 0.25, 0.5]))
+    return TimingNetwork(chains, barriers, drift)
+
+
+def _span(net: TimingNetwork, r: str, loc: int) -> tuple[int, int | None]:
+    return (loc, loc + 1) if loc < len(net.chains[r]) else (loc, None)
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(networks())
+def test_zones_and_stn_agree(net: TimingNetwork) -> None:
+    z = explore(net)
+    for i, a in enumerate(net.robots):
+        for b in net.robots[i + 1 :]:
+            for la in range(len(net.chains[a]) + 1):
+                for lb in range(len(net.chains[b]) + 1):
+                    stn = net.can_overlap(a, _span(net, a, la), b, _span(net, b, lb)) is not None
+                    assert stn == z.can_overlap(a, la, b, lb), (a, la, b, lb, _show(net))
+    for b, (lo, hi) in z.release.items():
+        assert lo == pytest.approx(net.earliest.release[b])
+        assert hi == pytest.approx(net.latest.release[b])
+    for r, (lo, hi) in z.finish.items():
+        assert lo == pytest.approx(float(net.earliest.boundary[r][-1]))
+        assert hi == pytest.approx(float(net.latest.boundary[r][-1]))
+    for (b, r), w in z.max_wait.items():
+        assert w == pytest.approx(net.max_wait(b, r), abs=1e-9)
+
+
+def test_guard_extrapolation_keeps_reachability() -> None:
+    chains = {
+        "A": [Step(5.0), Step(barrier=0), Step(2.0)],
+        "B": [Step(9.0), Step(barrier=0), Step(1.0)],
+    }
+    net = TimingNetwork(chains, {0: ("A", "B")}, 0.2)
+    exact = explore(net, extrapolation="none")
+    coarse = explore(net, extrapolation="guards")
+    assert exact.overlaps == coarse.overlaps
+    assert exact.states >= coarse.states
+
+
+def _show(net: TimingNetwork) -> str:
+    return repr({r: [(s.nominal, s.drifts, s.barrier) for s in c] for r, c in net.chains.items()}) + repr(net.drift)
