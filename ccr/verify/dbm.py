@@ -28,9 +28,7 @@ EPS = 1e-9
 INF = float("inf")
 
 
-def less_bound(
-    va: FloatArray | float, sa: BoolArray | bool, vb: FloatArray | float, sb: BoolArray | bool
-) -> BoolArray:
+def less_bound(va: FloatArray | float, sa: BoolArray | bool, vb: FloatArray | float, sb: BoolArray | bool) -> BoolArray:
     """Whether bound ``(va, sa)`` is strictly tighter than ``(vb, sb)`` (elementwise)."""
     va_ = np.asarray(va)
     vb_ = np.asarray(vb)

@@ -158,12 +158,9 @@ class TimingNetwork:
             raise ValueError("the barriers cannot be ordered: the show would deadlock") from exc
         self._rank = {b: k for k, b in enumerate(self.order)}
         everyone = set(self.robots)
-        self.full_barriers: tuple[int, ...] = tuple(
-            b for b in self.order if set(self.participants[b]) == everyone
-        )
+        self.full_barriers: tuple[int, ...] = tuple(b for b in self.order if set(self.participants[b]) == everyone)
         self._bar_steps: dict[str, npt.NDArray[np.int64]] = {
-            r: np.array([i for i, st in enumerate(c) if st.is_barrier], dtype=np.int64)
-            for r, c in self.chains.items()
+            r: np.array([i for i, st in enumerate(c) if st.is_barrier], dtype=np.int64) for r, c in self.chains.items()
         }
         self.nominal_d: dict[str, FloatArray] = {
             r: np.array([0.0 if st.is_barrier else st.nominal for st in c], dtype=np.float64)
@@ -369,6 +366,9 @@ class TimingNetwork:
             events.append((a, p2))
         if q2 is not None:
             events.append((b, q2))
+        fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
+        if fast is not False:
+            return fast
         red = self._reduce(events)
         dbm = red.dbm.copy()
         u1, v1 = red.node[(a, p1)], red.node[(b, q1)]
@@ -387,6 +387,47 @@ class TimingNetwork:
         # will do for the witness, so report them from its nominal release.
         base = 0.0 if red.origin_barrier is None else self.nominal.release[red.origin_barrier]
         return Witness({ev: base + float(sol[red.node[ev]]) for ev in events}, splits)
+
+    def _overlap_without_barriers(
+        self, a: str, span_a: Span, b: str, span_b: Span, events: list[Event]
+    ) -> Witness | None | bool:
+        """The closed form when no barrier lies between the origin and the events.
+
+        Then ``u1 = X``, ``u2 = X + p``, ``v1 = Y``, ``v2 = Y + q`` with independent interval
+        sums, and the open intervals meet iff ``p, q > 0`` (at their largest) and
+        ``[xl - yh, xh - yl]`` meets ``(-p_max, q_max)``.  Returns ``False`` when it does not apply.
+        """
+        start, origin = self._origin(events)
+        (p1, p2), (q1, q2) = span_a, span_b
+        for r, top in ((a, p1 if p2 is None else p2), (b, q1 if q2 is None else q2)):
+            steps = self._bar_steps[r]
+            k = int(np.searchsorted(steps, start[r]))
+            if k < len(steps) and steps[k] < top:
+                return False
+        xl = float(self._plo[a][p1] - self._plo[a][start[a]])
+        xh = float(self._phi[a][p1] - self._phi[a][start[a]])
+        yl = float(self._plo[b][q1] - self._plo[b][start[b]])
+        yh = float(self._phi[b][q1] - self._phi[b][start[b]])
+        ph = INF if p2 is None else float(self._phi[a][p2] - self._phi[a][p1])
+        qh = INF if q2 is None else float(self._phi[b][q2] - self._phi[b][q1])
+        if ph <= EPS or qh <= EPS:
+            return None
+        lo_d, hi_d = max(xl - yh, -ph), min(xh - yl, qh)
+        # Closed at the interval-sum ends, open at -p and q.
+        if lo_d > hi_d + EPS or (xl - yh >= qh - EPS) or (xh - yl <= -ph + EPS):
+            return None
+        d = (lo_d + hi_d) / 2.0 if np.isfinite(lo_d + hi_d) else (
+            lo_d + 1.0 if np.isfinite(lo_d) else hi_d - 1.0
+        )
+        x = min(max(xl, yl + d), xh)
+        y = x - d
+        base = 0.0 if origin is None else self.nominal.release[origin]
+        times = {(a, p1): base + x, (b, q1): base + y}
+        if p2 is not None:
+            times[(a, p2)] = base + x + ph
+        if q2 is not None:
+            times[(b, q2)] = base + y + qh
+        return Witness(times, 0)
 
     def max_difference(self, x: Event, y: Event) -> float:
         """The largest ``t(y) - t(x)`` over all admissible timings (``inf`` if unbounded)."""
@@ -438,9 +479,7 @@ def _violated(sol: FloatArray, barriers: Sequence[tuple[int, list[int]]]) -> int
     return None
 
 
-def _children(
-    dbm: DBM, barrier: tuple[int, list[int]], sol: FloatArray | None
-) -> list[DBM]:
+def _children(dbm: DBM, barrier: tuple[int, list[int]], sol: FloatArray | None) -> list[DBM]:
     """One child per participant arriving last (``release <= its arrival``), best first."""
     rn, arrs = barrier
     order = sorted(arrs, key=lambda a: -sol[a]) if sol is not None else list(arrs)
@@ -452,9 +491,7 @@ def _children(
     return out
 
 
-def _search_feasible(
-    root: DBM, barriers: Sequence[tuple[int, list[int]]]
-) -> tuple[FloatArray, int] | None:
+def _search_feasible(root: DBM, barriers: Sequence[tuple[int, list[int]]]) -> tuple[FloatArray, int] | None:
     """Depth-first split on last arrivals until a realizable solution or exhaustion."""
     stack = [root]
     nodes = 0
@@ -471,9 +508,7 @@ def _search_feasible(
     return None
 
 
-def _search_max(
-    root: DBM, barriers: Sequence[tuple[int, list[int]]], x: int, y: int
-) -> float:
+def _search_max(root: DBM, barriers: Sequence[tuple[int, list[int]]], x: int, y: int) -> float:
     """Branch and bound for the largest ``t_y - t_x`` under the exact barrier semantics."""
     best = -INF
     stack = [root]
@@ -486,9 +521,7 @@ def _search_max(
             continue
         if np.isinf(ub):
             # Some release is unbounded in the relaxation: split the first such barrier.
-            k = next(
-                (j for j, (rn, _) in enumerate(barriers) if np.isinf(dbm.v[rn, 0])), None
-            )
+            k = next((j for j, (rn, _) in enumerate(barriers) if np.isinf(dbm.v[rn, 0])), None)
             if k is None:  # pragma: no cover - chains are bounded, so an unbounded t_y has one
                 return INF
             stack.extend(reversed(_children(dbm, barriers[k], None)))

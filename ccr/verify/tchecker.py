@@ -86,15 +86,11 @@ def tchecker_text(model: TAModel, name: str = "ccr_show") -> str:
                 nxt = entry(k + 1)
                 lines_edge.append(f"edge:{p}:E{b}:C{b}:tau{{do: arr_{b}=arr_{b}+1}}")
                 lines_edge.append(f"edge:{p}:C{b}:{loc.name}:tau{{provided: arr_{b}<{n}}}")
-                lines_edge.append(
-                    f"edge:{p}:C{b}:{nxt}:go_{b}{{provided: arr_{b}=={n} : do: arr_{b}=0; {x}=0}}"
-                )
+                lines_edge.append(f"edge:{p}:C{b}:{nxt}:go_{b}{{provided: arr_{b}=={n} : do: arr_{b}=0; {x}=0}}")
                 lines_edge.append(f"edge:{p}:{loc.name}:{nxt}:go_{b}{{do: {x}=0}}")
                 syncs[b].append(p)
             elif loc.kind == "timed":
-                lines_edge.append(
-                    f"edge:{p}:{loc.name}:{entry(k + 1)}:tau{{provided: {x}>={loc.lo} : do: {x}=0}}"
-                )
+                lines_edge.append(f"edge:{p}:{loc.name}:{entry(k + 1)}:tau{{provided: {x}>={loc.lo} : do: {x}=0}}")
             for c in loc.conflicts:
                 lines_edge.append(f"edge:{p}:{loc.name}:{loc.name}:c_{c}{{provided: {x}>0}}")
         out.extend(lines_loc)

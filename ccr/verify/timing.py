@@ -194,17 +194,13 @@ def _robot_steps(plan: Plan, timeline: Timeline, rp: RobotPlan) -> _RobotModel:
     return model
 
 
-def build_network(
-    plan: Plan, timeline: Timeline, drift: float = 0.05
-) -> tuple[TimingNetwork, dict[str, _RobotModel]]:
+def build_network(plan: Plan, timeline: Timeline, drift: float = 0.05) -> tuple[TimingNetwork, dict[str, _RobotModel]]:
     """The timing network of a plan (cells, waits, barriers) and the per-robot models."""
     models = {rp.name: _robot_steps(plan, timeline, rp) for rp in plan.robots}
     parts = {pb.barrier.index: tuple(pb.barrier.robots) for pb in plan.barriers}
     for b in timeline.barriers:
         parts.setdefault(b.index, tuple(b.robots))
-    net = TimingNetwork(
-        {r: m.steps for r, m in models.items()}, parts, _drift_of(plan, drift)
-    )
+    net = TimingNetwork({r: m.steps for r, m in models.items()}, parts, _drift_of(plan, drift))
     return net, models
 
 
@@ -228,9 +224,7 @@ def _sample_robot(m: _RobotModel, net: TimingNetwork, dt: float, clearance: floa
     m.sample_t = np.array(ts)
     m.bnd_sample = bnd
     st_ = m.plan.state_at(m.sample_t)
-    m.corners = footprint_corners(
-        m.plan.decl.type, st_.x, st_.y, st_.heading, clearance / 2.0
-    )
+    m.corners = footprint_corners(m.plan.decl.type, st_.x, st_.y, st_.heading, clearance / 2.0)
     m.heading = np.asarray(st_.heading, dtype=np.float64)
     m.xy = np.stack([st_.x, st_.y], -1)
 
@@ -258,10 +252,7 @@ def _cut_pieces(m: _RobotModel, net: TimingNetwork) -> None:
         c1 = cell_of_step.get(p1, -1)
         c2 = c1 + (p2 - p1) if (p2 is not None and c1 >= 0) else c1
         t1 = float(tb[p2]) if p2 is not None else math.inf
-        pieces.append(
-            Piece(m.name, len(pieces), (p1, p2), (s1, s2), (c1, c2), kind, seg, bar,
-                  float(tb[p1]), t1)
-        )
+        pieces.append(Piece(m.name, len(pieces), (p1, p2), (s1, s2), (c1, c2), kind, seg, bar, float(tb[p1]), t1))
 
     k = 0
     n = len(m.steps)
@@ -342,9 +333,7 @@ def _candidates(
 
     def windows(m: _RobotModel) -> tuple[FloatArray, FloatArray]:
         e = np.array([early[m.name][p.span[0]] for p in m.pieces])
-        lt = np.array(
-            [late[m.name][p.span[1]] if p.span[1] is not None else np.inf for p in m.pieces]
-        )
+        lt = np.array([late[m.name][p.span[1]] if p.span[1] is not None else np.inf for p in m.pieces])
         return e, lt
 
     ea, la = windows(ma)
@@ -386,10 +375,12 @@ def _split(m: _RobotModel, p: Piece) -> tuple[Piece, Piece]:
     assert p.span[1] is not None
     s_mid = int(m.bnd_sample[sp])
     t_mid = float(m.sample_t[s_mid])
-    left = Piece(p.robot, p.index, (p.span[0], sp), (p.samples[0], s_mid), (c0, mid),
-                 p.kind, p.segment, None, p.t0, t_mid)
-    right = Piece(p.robot, p.index, (sp, p.span[1]), (s_mid, p.samples[1]), (mid, c1),
-                  p.kind, p.segment, None, t_mid, p.t1)
+    left = Piece(
+        p.robot, p.index, (p.span[0], sp), (p.samples[0], s_mid), (c0, mid), p.kind, p.segment, None, p.t0, t_mid
+    )
+    right = Piece(
+        p.robot, p.index, (sp, p.span[1]), (s_mid, p.samples[1]), (mid, c1), p.kind, p.segment, None, t_mid, p.t1
+    )
     return left, right
 
 
@@ -431,23 +422,31 @@ def _refine(
                 continue
         if not _splittable(a) and not _splittable(b):
             if w is not None:
+                # One confirmed cell pair proves the candidate; the search visits the parts
+                # closest in planned time first, so it is also (nearly) the smallest gap.
                 out.append((a, b, w))
+                return out
             continue
         split_a = _splittable(a) and (not _splittable(b) or a.t1 - a.t0 >= b.t1 - b.t0)
         if split_a:
-            stack.extend((x, b, False) for x in _split(ma, a))
+            kids = [(x, b, False) for x in _split(ma, a)]
         else:
-            stack.extend((a, y, False) for y in _split(mb, b))
+            kids = [(a, y, False) for y in _split(mb, b)]
+        kids.sort(key=lambda k: -_planned_gap(k[0], k[1]))
+        stack.extend(kids)
     return out
+
+
+def _planned_gap(a: Piece, b: Piece) -> float:
+    """Time between two planned occupancies (<= 0 when they overlap)."""
+    return max(b.t0 - a.t1, a.t0 - b.t1)
 
 
 def _line(src: SrcLoc | None) -> str:
     return str(src) if src is not None else "?"
 
 
-def analyze_timing(
-    plan: Plan, timeline: Timeline, drift: float = 0.05, clearance: float = 0.0
-) -> TimingReport:
+def analyze_timing(plan: Plan, timeline: Timeline, drift: float = 0.05, clearance: float = 0.0) -> TimingReport:
     """Find every ``drift-collision`` of the plan under ``drift`` and bound the show's times.
 
     Per-type drift (``RobotType.drift``) overrides ``drift`` for robots of that type.  The
@@ -485,9 +484,7 @@ def analyze_timing(
     return report
 
 
-def _episodes(
-    hits: list[_Hit], net: TimingNetwork, models: dict[str, _RobotModel]
-) -> list[Conflict]:
+def _episodes(hits: list[_Hit], net: TimingNetwork, models: dict[str, _RobotModel]) -> list[Conflict]:
     """Merge conflicting pairs of adjacent pieces into episodes; measure each one."""
     by_pair: dict[tuple[str, str], list[_Hit]] = {}
     for h in hits:
@@ -538,9 +535,7 @@ def _min_drift(net: TimingNetwork, h: _Hit) -> float:
     return hi
 
 
-def _measure(
-    k: int, a: str, b: str, group: list[_Hit], net: TimingNetwork, models: dict[str, _RobotModel]
-) -> Conflict:
+def _measure(k: int, a: str, b: str, group: list[_Hit], net: TimingNetwork, models: dict[str, _RobotModel]) -> Conflict:
     gaps = sorted(group, key=lambda h: _gap(h)[0])
     closest = gaps[0]
     gap, a_first = _gap(closest)

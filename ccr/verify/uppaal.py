@@ -82,9 +82,7 @@ def _ident(name: str, taken: set[str]) -> str:
     return out
 
 
-def build_ta_model(
-    net: TimingNetwork, conflicts: Sequence[Conflict], quantum: float = QUANTUM
-) -> TAModel:
+def build_ta_model(net: TimingNetwork, conflicts: Sequence[Conflict], quantum: float = QUANTUM) -> TAModel:
     """Group the network's steps into locations cut at segments, barriers and conflict pieces."""
     taken: set[str] = set()
     idents = {r: _ident(r, taken) for r in net.robots}
@@ -208,10 +206,7 @@ def uppaal_xml(model: TAModel) -> str:
             trans.append(_tr_xml(e_id, c_id, assign=f"arr_{b}++"))
             trans.append(_tr_xml(c_id, ids[k], guard=f"arr_{b} < {n}"))
             tgt = entry_of.get(nxt) or _entry_id(ident, locs, nxt, ids)
-            trans.append(
-                _tr_xml(c_id, tgt, guard=f"arr_{b} == {n}", sync=f"go_{b}!",
-                        assign=f"arr_{b} = 0, x = 0")
-            )
+            trans.append(_tr_xml(c_id, tgt, guard=f"arr_{b} == {n}", sync=f"go_{b}!", assign=f"arr_{b} = 0, x = 0"))
             trans.append(_tr_xml(ids[k], tgt, sync=f"go_{b}?", assign="x = 0"))
         for k, loc in enumerate(locs):
             if loc.kind == "timed":
@@ -244,8 +239,7 @@ def uppaal_xml(model: TAModel) -> str:
         )
     queries.append((f"sup{{not ({all_done})}}: T", f"latest finish, in units of {q:g} s"))
     qxml = "".join(
-        f"    <query><formula>{escape(f)}</formula><comment>{escape(c)}</comment></query>\n"
-        for f, c in queries
+        f"    <query><formula>{escape(f)}</formula><comment>{escape(c)}</comment></query>\n" for f, c in queries
     )
     system = "system " + ", ".join(model.idents[r] for r in model.robots) + ";"
     return (
