@@ -367,7 +367,7 @@ class TimingNetwork:
         if q2 is not None:
             events.append((b, q2))
         fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
-        if fast is not False:
+        if fast is None or isinstance(fast, Witness):
             return fast
         red = self._reduce(events)
         dbm = red.dbm.copy()
@@ -390,7 +390,7 @@ class TimingNetwork:
 
     def _overlap_without_barriers(
         self, a: str, span_a: Span, b: str, span_b: Span, events: list[Event]
-    ) -> Witness | None | bool:
+    ) -> Witness | bool | None:
         """The closed form when no barrier lies between the origin and the events.
 
         Then ``u1 = X``, ``u2 = X + p``, ``v1 = Y``, ``v2 = Y + q`` with independent interval

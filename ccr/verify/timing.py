@@ -428,10 +428,11 @@ def _refine(
                 return out
             continue
         split_a = _splittable(a) and (not _splittable(b) or a.t1 - a.t0 >= b.t1 - b.t0)
-        if split_a:
-            kids = [(x, b, False) for x in _split(ma, a)]
-        else:
-            kids = [(a, y, False) for y in _split(mb, b)]
+        kids = (
+            [(x, b, False) for x in _split(ma, a)]
+            if split_a
+            else [(a, y, False) for y in _split(mb, b)]
+        )
         kids.sort(key=lambda k: -_planned_gap(k[0], k[1]))
         stack.extend(kids)
     return out
