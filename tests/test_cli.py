@@ -14,6 +14,7 @@ import sys
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -133,7 +134,7 @@ def _run_subprocess(tmp: Path, *extra: str) -> tuple[int, str, str]:
     return proc.returncode, proc.stdout, proc.stderr
 
 
-def _check_report_shape(report: dict[str, object]) -> list[dict[str, object]]:
+def _check_report_shape(report: dict[str, Any]) -> list[dict[str, Any]]:
     diagnostics = report["diagnostics"]
     assert isinstance(diagnostics, list)
     for diag in diagnostics:
