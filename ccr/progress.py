@@ -24,8 +24,9 @@ class NoProgress:
 class TerminalProgress:
     """A single updating line on a terminal, shown only once work has taken a while."""
 
-    def __init__(self, stream: TextIO = sys.stderr, delay: float = 1.0) -> None:
-        self._stream = stream
+    def __init__(self, stream: TextIO | None = None, delay: float = 1.0) -> None:
+        # None means "sys.stderr at the time of writing": it may be swapped after construction.
+        self._fixed_stream = stream
         self._start = time.monotonic()
         self._delay = delay
         self._shown = False
@@ -39,11 +40,12 @@ class TerminalProgress:
         if done < total and now - self._last < 0.1:
             return
         self._last = now
-        if not self._stream.isatty():
+        stream = self._fixed_stream or sys.stderr
+        if not stream.isatty():
             if done >= total and self._shown is False and now - self._start >= self._delay:
-                self._stream.write(f"{stage}: {total}/{total}\n")
+                stream.write(f"{stage}: {total}/{total}\n")
             return
         self._shown = True
         end = "\n" if done >= total else ""
-        self._stream.write(f"\r{stage}: {done}/{total}{end}")
-        self._stream.flush()
+        stream.write(f"\r{stage}: {done}/{total}{end}")
+        stream.flush()

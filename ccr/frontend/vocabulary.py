@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from typing import Any
 
 from ccr.diagnostics import ScriptError, SrcLoc
@@ -206,6 +207,10 @@ def loadRobotType(path: object) -> RobotType:
     """A robot type from a technician's JSON calibration file (see docs/robot-types.md)."""
     if not isinstance(path, str):
         raise _fail("loadRobotType needs a file name, e.g. loadRobotType('nille.json')")
+    where = user_srcloc()
+    if not os.path.isabs(path) and where is not None:
+        # Like an import, a calibration file is found beside the script, not in the shell's folder.
+        path = os.path.join(os.path.dirname(os.path.abspath(where.file)), path)
     try:
         return load_robot_type(path)
     except (OSError, ValueError, TypeError) as exc:

@@ -21,8 +21,27 @@ from pathlib import Path as FsPath
 
 from ccr.optimize.path import PathPiece
 
-#: Bump when anything that changes a fit's result changes (formulation, tolerances, limits).
-ALGORITHM_VERSION = "cc-fit-1"
+
+def _source_fingerprint() -> str:
+    """A digest of the code that computes fits.
+
+    Part of every key, so that an upgraded or edited CCR never serves a fit made by other code:
+    bumping a constant by hand is too easy to forget (a stale cache once served fallback paths
+    that the new fitter no longer produced).
+    """
+    here = FsPath(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for name in ("cc_fit.py", "steering.py", "paths.py", "path.py", "cache.py"):
+        try:
+            digest.update((here / name).read_bytes())
+        except OSError:
+            digest.update(name.encode())
+    return digest.hexdigest()[:16]
+
+
+#: Bump when anything that changes a fit's result changes (formulation, tolerances, limits);
+#: the source fingerprint covers edits of the fitting code itself.
+ALGORITHM_VERSION = "cc-fit-1+" + _source_fingerprint()
 
 
 @dataclass(frozen=True, slots=True)

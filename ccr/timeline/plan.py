@@ -175,8 +175,13 @@ def _src(src: object) -> dict[str, Any] | None:
     return {"file": src.file, "line": src.line}  # type: ignore[attr-defined]
 
 
+def _heading(values: FloatArray, digits: int) -> FloatArray:
+    """Headings folded into [0, 360) *after* rounding, so 359.9999999 never prints as 360."""
+    return np.mod(np.round(values, digits), 360.0)
+
+
 def _pose(p: Pose) -> dict[str, float]:
-    return {"x": _r(p.x), "y": _r(p.y), "heading": _r(p.heading % 360.0)}
+    return {"x": _r(p.x), "y": _r(p.y), "heading": float(_heading(np.array([p.heading]), 6)[0]) + 0.0}
 
 
 def _robot_json(rp: RobotPlan) -> dict[str, Any]:
@@ -204,7 +209,7 @@ def _robot_json(rp: RobotPlan) -> dict[str, Any]:
             "t": _arr(s.t),
             "x": _arr(s.x),
             "y": _arr(s.y),
-            "heading": _arr(np.mod(s.heading, 360.0), 4),
+            "heading": _arr(_heading(s.heading, 4), 4),
             "v": _arr(s.v),
             "omega": _arr(s.omega, 4),
             "curvature": _arr(s.curvature),

@@ -58,6 +58,12 @@ BUILTIN_TYPES: dict[str, RobotType] = {t.name: t for t in (EV3, HUMAN)}
 
 def calibrated(base: RobotType, **changes: Any) -> RobotType:
     """A copy of ``base`` with measured values replaced, checked for sense."""
+    known = {f.name for f in fields(RobotType)}
+    unknown = sorted(set(changes) - known)
+    if unknown:
+        raise ValueError(
+            f"unknown robot type field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+        )
     if "footprint" in changes and isinstance(changes["footprint"], dict):
         changes["footprint"] = Footprint(**changes["footprint"])
     new = replace(base, **changes)
@@ -90,8 +96,9 @@ def validate_robot_type(rtype: RobotType) -> None:
 def load_robot_type(path: str | Path, base: RobotType = EV3) -> RobotType:
     """A type from a JSON file whose keys are ``RobotType`` field names; missing keys keep ``base``'s."""
     data = json.loads(Path(path).read_text(encoding="utf-8"))
-    known = {f.name for f in fields(RobotType)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"{path}: unknown robot type field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-    return calibrated(base, **data)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object of robot type fields")
+    try:
+        return calibrated(base, **data)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None

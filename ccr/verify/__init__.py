@@ -57,7 +57,10 @@ def verify(
     if uppaal is not None or tchecker is not None:
         _export(result, timing, drift, uppaal, tchecker)
     found.sort(key=lambda d: (d.t_start if d.t_start is not None else -1.0, d.code))
-    summary = format_summary(plan, list(plan.diagnostics) + found, timing.summary_lines())
+    timing_lines = timing.summary_lines()
+    # The first line bounds the whole show; the rest are per barrier and read as its details.
+    timing_lines = timing_lines[:1] + ["  " + line for line in timing_lines[1:]]
+    summary = format_summary(plan, list(plan.diagnostics) + found, timing_lines)
     return Verdict(tuple(found), summary)
 
 

@@ -381,9 +381,14 @@ def _activity(rp: RobotPlan, t: float) -> tuple[str, SrcLoc | None]:
     """What ``rp`` is doing at ``t``: ``"moveTo at show.py:31"`` and the location."""
     ps = rp.segment_at(t)
     if ps is None:
-        if rp.segments and t >= rp.segments[-1].t_end:
-            return "after its last instruction", None
-        return "at its initial pose", rp.decl.initial_src
+        finished = [p for p in rp.segments if p.t_end <= t]
+        if not finished:
+            return "at its initial pose", rp.decl.initial_src
+        last = finished[-1]
+        # Between two segments the robot stands at a barrier, or has ended its part.
+        state = "after its last instruction" if last is rp.segments[-1] else "waiting at a synchronize"
+        src = last.segment.src
+        return (f"{state}, after {last.segment.kind} at {src}" if src else state), src
     src = ps.segment.src
     return (f"{ps.segment.kind} at {src}" if src else ps.segment.kind), src
 

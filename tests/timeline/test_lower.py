@@ -46,7 +46,7 @@ def test_quarter_circles() -> None:
 def test_whole_circles_return_exactly(x: float, y: float, h: float, r: float, turns: int, side: str, gear: int) -> None:
     p = end_pose(Pose(x, y, h), ArcSpec(r, 360.0 * turns, side, gear))  # type: ignore[arg-type]
     assert math.hypot(p.x - x, p.y - y) < 1e-9
-    assert (p.heading - h) % 360 == pytest.approx(0, abs=1e-9)
+    assert abs((p.heading - h + 180.0) % 360.0 - 180.0) < 1e-9
 
 
 @given(x=st.floats(-5, 5), y=st.floats(0, 5), h=st.floats(0, 360), d=st.floats(0, 10))

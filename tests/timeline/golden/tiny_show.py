@@ -1,5 +1,5 @@
 """The golden plan's show: exact lines and arcs only (no fitted moveTo), one barrier, a human."""
-# ruff: noqa: F403, F405
+# A show script: its line numbers are part of the golden plan (src fields).
 from ccr import *
 
 scene(width=4, depth=3)
