@@ -4,7 +4,7 @@ from ccr import *
 scene(width=10, depth=5)
 
 
-def meetAndGreet(r1, r2, x, y):
+def meetAndGreat(r1, r2, x, y):  # the reference's spelling
     """r1 arrives from the left, r2 from the right; when both are there they bow and retreat."""
     moveTo(r1, x - 1, y, east)
     moveTo(r2, x + 1, y, west)
@@ -24,4 +24,4 @@ frederik = robot("Frederik", color(128, 128, 255))
 initialPose(nille, -hsw + 1, 1, north)
 initialPose(frederik, hsw - 1, 1, north)
 
-meetAndGreet(nille, frederik, 0, sd / 2)
+meetAndGreat(nille, frederik, 0, sd / 2)

@@ -198,3 +198,26 @@ def test_garbage_arguments_never_escape_as_a_traceback(calls: list[tuple[str, li
     except CCRError as exc:
         assert all(d.code != "internal-error" for d in exc.diagnostics), exc
     assert script is not None
+
+
+@SLOW_OK
+@given(phases=show)
+def test_the_same_script_compiles_to_the_same_plan_twice(phases: list[dict[str, list[str]]]) -> None:
+    text = render(phases, None)
+    assert compiled(text).dumps() == compiled(text).dumps()
+
+
+def test_a_cached_recompile_gives_the_same_plan(tmp_path) -> None:  # noqa: ANN001 - pytest fixture
+    from ccr.compile import compile_file
+
+    script = tmp_path / "show.py"
+    script.write_text(
+        HEADER
+        + 'a = robot("A", color(1,2,3))\ninitialPose(a, -2, 1, north)\n'
+        "moveTo(a, 1, 3, east)\nmoveTo(a, -1, 1, west, smart)\nmoveToBacking(a, 2, 2, north)\n"
+    )
+    cache = tmp_path / "cache"
+    cold = compile_file(script, cache_dir=cache).plan.dumps()
+    warm = compile_file(script, cache_dir=cache).plan.dumps()
+    assert cold == warm
+    assert any(cache.rglob("*.json")), "the cache stored nothing"

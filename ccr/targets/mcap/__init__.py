@@ -1,1 +1,1 @@
-"""mcap."""
+"""Not implemented yet: Foxglove MCAP logs of a plan and of simulated runs."""
