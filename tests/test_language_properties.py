@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import pathlib
 import random
 
 import numpy as np
@@ -207,7 +208,7 @@ def test_the_same_script_compiles_to_the_same_plan_twice(phases: list[dict[str, 
     assert compiled(text).dumps() == compiled(text).dumps()
 
 
-def test_a_cached_recompile_gives_the_same_plan(tmp_path) -> None:  # noqa: ANN001 - pytest fixture
+def test_a_cached_recompile_gives_the_same_plan(tmp_path: pathlib.Path) -> None:
     from ccr.compile import compile_file
 
     script = tmp_path / "show.py"
