@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -58,6 +59,27 @@ __all__ = [
 Event = tuple[str, int]
 #: An occupancy interval of a robot: boundaries ``(p1, p2)``; ``p2 = None`` is "for ever".
 Span = tuple[int, int | None]
+#: A point inside a robot's chain: ``k + f`` is the fraction ``f`` of timed step ``k`` done.
+#: Every stretch of a timed step drifts like the whole step (its share of the band), so an
+#: interior point splits the step into two independent steps with proportional bands.
+Position = float
+#: An occupancy interval between two positions (``None``: for ever).
+PosSpan = tuple[float, float | None]
+#: An event at a position (integral positions are the chain's boundaries).
+PosEvent = tuple[str, float]
+
+
+def _interp(arr: FloatArray, x: float) -> float:
+    """``arr`` (boundary values along a chain) at position ``x``, linear inside a step.
+
+    Valid for prefix sums of durations and for the boundary times of a schedule: inside a timed
+    step both grow linearly with the fraction done.
+    """
+    k = int(x)
+    f = x - k
+    if f <= 0.0:
+        return float(arr[k])
+    return float(arr[k] + f * (arr[k + 1] - arr[k]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -109,7 +131,7 @@ class _Reduced:
     """The distance graph of the events a question depends on (node 0 is the origin)."""
 
     dbm: DBM
-    node: dict[Event, int]
+    node: dict[PosEvent, int]
     barriers: list[tuple[int, list[int]]]  # (release node, arrival nodes), in topological order
     origin_barrier: int | None = None
     stats: dict[str, int] = field(default_factory=dict)
@@ -184,15 +206,24 @@ class TimingNetwork:
             band = self._band_mask[r] * self.drift[r]
             self.lo[r] = self.nominal_d[r] * (1.0 - band)
             self.hi[r] = self.nominal_d[r] * (1.0 + band)
-        self._plo = {r: np.concatenate([[0.0], np.cumsum(v)]) for r, v in self.lo.items()}
-        self._phi = {r: np.concatenate([[0.0], np.cumsum(v)]) for r, v in self.hi.items()}
-        for name in ("nominal", "earliest", "latest"):
+        if not hasattr(self, "_pnom"):
+            self._pnom = {r: np.concatenate([[0.0], np.cumsum(self.nominal_d[r])]) for r in self.robots}
+            self._pband = {
+                r: np.concatenate([[0.0], np.cumsum(self.nominal_d[r] * self._band_mask[r])]) for r in self.robots
+            }
+        # Prefix sums of the bounds from those of the plan and of the drifting part: no cumulative
+        # sum per derived network (the drift bisection builds many).
+        self._plo = {r: self._pnom[r] - self.drift[r] * self._pband[r] for r in self.robots}
+        self._phi = {r: self._pnom[r] + self.drift[r] * self._pband[r] for r in self.robots}
+        # The plan itself does not depend on the drift: only the bounds are recomputed.
+        for name in ("earliest", "latest"):
             self.__dict__.pop(name, None)
 
     # --- derived networks ---------------------------------------------------------------------
 
     def with_drift(self, drift: Mapping[str, float] | float) -> TimingNetwork:
         """The same chains and barriers under another drift (shares the structure: cheap)."""
+        self.nominal  # noqa: B018 - computed once here, shared by every derived network
         other = copy.copy(self)
         other.__dict__ = dict(self.__dict__)
         if isinstance(drift, Mapping):
@@ -206,6 +237,17 @@ class TimingNetwork:
 
     def simulate(self, durations: Mapping[str, FloatArray]) -> Schedule:
         """Event times when step ``i`` of robot ``r`` takes ``durations[r][i]`` (barriers: max)."""
+        prefix = {r: np.concatenate([[0.0], np.cumsum(np.asarray(durations[r], dtype=np.float64))])
+                  for r in self.robots}
+        return self._simulate_prefix(prefix)
+
+    def _simulate_prefix(self, prefix: Mapping[str, FloatArray]) -> Schedule:
+        """:meth:`simulate` from prefix sums of the durations (``prefix[r][k]``: first ``k`` steps).
+
+        Between two barriers a robot's times are its last release plus a difference of prefix
+        sums: one vector operation per stretch instead of a cumulative sum per call, which is
+        what made the many drift-scaled networks of the bisection expensive.
+        """
         times = {r: np.zeros(len(c) + 1) for r, c in self.chains.items()}
         pos = dict.fromkeys(self.robots, 0)
         release: dict[int, float] = {}
@@ -214,7 +256,8 @@ class TimingNetwork:
         def advance(r: str, upto: int) -> None:
             p = pos[r]
             if upto > p:
-                times[r][p + 1 : upto + 1] = times[r][p] + np.cumsum(durations[r][p:upto])
+                pr = prefix[r]
+                times[r][p + 1 : upto + 1] = times[r][p] + (pr[p + 1 : upto + 1] - pr[p])
             pos[r] = upto
 
         for b in self.order:
@@ -240,18 +283,18 @@ class TimingNetwork:
     @cached_property
     def earliest(self) -> Schedule:
         """Every step at its shortest: the earliest time of every event (monotonicity)."""
-        return self.simulate(self.lo)
+        return self._simulate_prefix(self._plo)
 
     @cached_property
     def latest(self) -> Schedule:
         """Every step at its longest: the latest time of every event."""
-        return self.simulate(self.hi)
+        return self._simulate_prefix(self._phi)
 
     # --- the reduced distance graph -----------------------------------------------------------
 
-    def _origin(self, events: Iterable[Event]) -> tuple[dict[str, int], int | None]:
+    def _origin(self, events: Iterable[PosEvent]) -> tuple[dict[str, int], int | None]:
         """Start boundary of each robot: after the latest all-robot barrier before ``events``."""
-        first: dict[str, int] = {}
+        first: dict[str, float] = {}
         for r, p in events:
             first[r] = min(first.get(r, p), p)
         for b in reversed(self.full_barriers):
@@ -260,13 +303,13 @@ class TimingNetwork:
                 return {r: bp[r] + 1 for r in self.robots}, b
         return dict.fromkeys(self.robots, 0), None
 
-    def _reduce(self, events: Sequence[Event]) -> _Reduced:
+    def _reduce(self, events: Sequence[PosEvent]) -> _Reduced:
         """The distance graph over the origin, the needed barriers and ``events``."""
         start, origin = self._origin(events)
-        need: dict[str, int] = {}
+        need: dict[str, float] = {}
         for r, p in events:
             need[r] = max(need.get(r, p), p)
-        done = {r: start[r] for r in self.robots}
+        done: dict[str, float] = {r: float(start[r]) for r in self.robots}
         work = list(need)
         while work:
             r = work.pop()
@@ -281,14 +324,15 @@ class TimingNetwork:
                     if need.get(c, -1) < sc + 1:
                         need[c] = sc + 1
                         work.append(c)
-        node: dict[Event, int] = {}
+        node: dict[PosEvent, int] = {}
         rel_node: dict[int, int] = {}
         counter = [1]
 
-        def node_of(r: str, p: int) -> int:
+        def node_of(r: str, p: float) -> int:
             if p == start[r]:
                 return 0
-            prev = self.chains[r][p - 1]
+            # The step that ends at (or contains) position p; a fraction lies in a timed step.
+            prev = self.chains[r][math.ceil(p) - 1]
             if prev.barrier is not None:
                 b = prev.barrier
                 if b not in rel_node:
@@ -308,20 +352,20 @@ class TimingNetwork:
                 continue
             steps = self._bar_steps[r]
             bs = steps[(steps >= start[r]) & (steps < top)]
-            pts = {start[r], top}
+            pts: set[float] = {start[r], top}
             pts.update(int(s) for s in bs)
             pts.update(int(s) + 1 for s in bs)
             pts.update(p for rr, p in events if rr == r)
             ordered = sorted(pts)
             for p, q in itertools.pairwise(ordered):
                 np_, nq = node_of(r, p), node_of(r, q)
-                st = self.chains[r][p]
+                st = self.chains[r][int(p)]
                 if q == p + 1 and st.barrier is not None:
                     bar_edges.setdefault(st.barrier, []).append(np_)
                     nq = node_of(r, q)
                 else:
-                    lo = float(self._plo[r][q] - self._plo[r][p])
-                    hi = float(self._phi[r][q] - self._phi[r][p])
+                    lo = _interp(self._plo[r], q) - _interp(self._plo[r], p)
+                    hi = _interp(self._phi[r], q) - _interp(self._phi[r], p)
                     chain_edges.append((np_, nq, lo, hi))
         for ev in events:
             node[ev] = node_of(*ev)
@@ -346,22 +390,37 @@ class TimingNetwork:
 
     # --- exact questions ----------------------------------------------------------------------
 
-    def can_overlap(self, a: str, span_a: Span, b: str, span_b: Span) -> Witness | None:
+    def can_overlap(self, a: str, span_a: Span, b: str, span_b: Span, *, prefilter: bool = True) -> Witness | None:
         """Can ``a`` be strictly inside ``span_a`` while ``b`` is strictly inside ``span_b``?
 
         Spans are boundary indices ``(p1, p2)`` of the robots' chains (``p2 = None``: for ever);
         the occupancy is the open interval between the two events, so two intervals that only
         touch do not overlap.  Returns a :class:`Witness` (the times of the four events in an
         admissible timing where the intervals overlap) or ``None`` when no timing does.
+        ``prefilter=False`` skips the necessary conditions from the earliest and latest schedules
+        (same answer; for a network built for a few questions, where two simulations of the whole
+        show would cost more than the questions).
+        """
+        return self.can_overlap_at(a, span_a, b, span_b, prefilter=prefilter)
+
+    def can_overlap_at(
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, prefilter: bool = True
+    ) -> Witness | None:
+        """:meth:`can_overlap` between positions (:data:`Position`) inside the chains.
+
+        The answer is exact for the model in which every stretch of a timed step, not only the
+        whole step, takes between ``(1 - e)`` and ``(1 + e)`` of its planned time; at integral
+        positions it is :meth:`can_overlap`.  The witness's keys are the queried positions.
         """
         (p1, p2), (q1, q2) = span_a, span_b
-        early, late = self.earliest, self.latest
-        # Necessary conditions from the event bounds: cheap and usually decisive.
-        if p2 is not None and early.boundary[b][q1] >= late.boundary[a][p2] - EPS:
-            return None
-        if q2 is not None and early.boundary[a][p1] >= late.boundary[b][q2] - EPS:
-            return None
-        events: list[Event] = [(a, p1), (b, q1)]
+        if prefilter:
+            early, late = self.earliest, self.latest
+            # Necessary conditions from the event bounds: cheap and usually decisive.
+            if p2 is not None and _interp(early.boundary[b], q1) >= _interp(late.boundary[a], p2) - EPS:
+                return None
+            if q2 is not None and _interp(early.boundary[a], p1) >= _interp(late.boundary[b], q2) - EPS:
+                return None
+        events: list[PosEvent] = [(a, p1), (b, q1)]
         if p2 is not None:
             events.append((a, p2))
         if q2 is not None:
@@ -386,10 +445,10 @@ class TimingNetwork:
         # Times in the reduced graph count from the origin barrier; any admissible release of it
         # will do for the witness, so report them from its nominal release.
         base = 0.0 if red.origin_barrier is None else self.nominal.release[red.origin_barrier]
-        return Witness({ev: base + float(sol[red.node[ev]]) for ev in events}, splits)
+        return Witness({ev: base + float(sol[red.node[ev]]) for ev in events}, splits)  # type: ignore[misc]
 
     def _overlap_without_barriers(
-        self, a: str, span_a: Span, b: str, span_b: Span, events: list[Event]
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, events: list[PosEvent]
     ) -> Witness | bool | None:
         """The closed form when no barrier lies between the origin and the events.
 
@@ -404,12 +463,13 @@ class TimingNetwork:
             k = int(np.searchsorted(steps, start[r]))
             if k < len(steps) and steps[k] < top:
                 return False
-        xl = float(self._plo[a][p1] - self._plo[a][start[a]])
-        xh = float(self._phi[a][p1] - self._phi[a][start[a]])
-        yl = float(self._plo[b][q1] - self._plo[b][start[b]])
-        yh = float(self._phi[b][q1] - self._phi[b][start[b]])
-        ph = INF if p2 is None else float(self._phi[a][p2] - self._phi[a][p1])
-        qh = INF if q2 is None else float(self._phi[b][q2] - self._phi[b][q1])
+        plo_a, phi_a, plo_b, phi_b = self._plo[a], self._phi[a], self._plo[b], self._phi[b]
+        xl = _interp(plo_a, p1) - float(plo_a[start[a]])
+        xh = _interp(phi_a, p1) - float(phi_a[start[a]])
+        yl = _interp(plo_b, q1) - float(plo_b[start[b]])
+        yh = _interp(phi_b, q1) - float(phi_b[start[b]])
+        ph = INF if p2 is None else _interp(phi_a, p2) - _interp(phi_a, p1)
+        qh = INF if q2 is None else _interp(phi_b, q2) - _interp(phi_b, q1)
         if ph <= EPS or qh <= EPS:
             return None
         lo_d, hi_d = max(xl - yh, -ph), min(xh - yl, qh)
@@ -427,7 +487,7 @@ class TimingNetwork:
             times[(a, p2)] = base + x + ph
         if q2 is not None:
             times[(b, q2)] = base + y + qh
-        return Witness(times, 0)
+        return Witness(times, 0)  # type: ignore[arg-type]
 
     def max_difference(self, x: Event, y: Event) -> float:
         """The largest ``t(y) - t(x)`` over all admissible timings (``inf`` if unbounded)."""

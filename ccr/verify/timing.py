@@ -491,6 +491,7 @@ def _episodes(hits: list[_Hit], net: TimingNetwork, models: dict[str, _RobotMode
     for h in hits:
         by_pair.setdefault((h.a, h.b), []).append(h)
     out: list[Conflict] = []
+    cache: dict[float, TimingNetwork] = {}
     for (a, b), hs in sorted(by_pair.items()):
         by_key: dict[tuple[int, int], list[_Hit]] = {}
         for h in hs:
@@ -511,7 +512,7 @@ def _episodes(hits: list[_Hit], net: TimingNetwork, models: dict[str, _RobotMode
                         if nb in by_key and nb not in seen:
                             seen.add(nb)
                             todo.append(nb)
-            out.append(_measure(len(out), a, b, group, net, models))
+            out.append(_measure(len(out), a, b, group, net, models, cache))
     out.sort(key=lambda c: c.t_start)
     return [Conflict(**{**c.__dict__, "index": k}) for k, c in enumerate(out)]
 
@@ -523,26 +524,54 @@ def _gap(h: _Hit) -> tuple[float, bool]:
     return (g_ab, True) if g_ab >= g_ba else (g_ba, False)
 
 
-def _min_drift(net: TimingNetwork, h: _Hit) -> float:
+#: Bisection scales kept between episodes: dyadic fractions with this denominator or less.
+_SHARED_SCALE_DENOMINATOR = 32
+
+
+def _scaled_overlap(net: TimingNetwork, scale: float, h: _Hit, cache: dict[float, TimingNetwork]) -> bool:
+    """Can the pair of ``h`` meet when every robot's drift is ``scale`` times its own?
+
+    Bisections all start from [0, 1] and halve, so their first scales are the same few dyadic
+    fractions for every episode: those networks (with their earliest and latest schedules, the
+    cheap prefilter) are built once and shared.  Deeper scales are nearly unique to one episode;
+    there a fresh network answers without the two whole-show simulations of the prefilter.
+    """
+    shared = (scale * _SHARED_SCALE_DENOMINATOR).is_integer()
+    scaled = cache.get(scale) if shared else None
+    if scaled is None:
+        scaled = net.with_drift({r: e * scale for r, e in net.drift.items()})
+        if shared:
+            cache[scale] = scaled
+    return scaled.can_overlap(h.a, h.span_a, h.b, h.span_b, prefilter=shared) is not None
+
+
+def _min_drift(net: TimingNetwork, h: _Hit, cache: dict[float, TimingNetwork]) -> float:
     """The smallest common scale of every robot's drift at which the pair can meet (bisection)."""
     lo, hi = 0.0, 1.0
     for _ in range(DRIFT_BISECTION_STEPS):
         mid = (lo + hi) / 2.0
-        scaled = net.with_drift({r: e * mid for r, e in net.drift.items()})
-        if scaled.can_overlap(h.a, h.span_a, h.b, h.span_b) is not None:
+        if _scaled_overlap(net, mid, h, cache):
             hi = mid
         else:
             lo = mid
     return hi
 
 
-def _measure(k: int, a: str, b: str, group: list[_Hit], net: TimingNetwork, models: dict[str, _RobotModel]) -> Conflict:
+def _measure(
+    k: int,
+    a: str,
+    b: str,
+    group: list[_Hit],
+    net: TimingNetwork,
+    models: dict[str, _RobotModel],
+    cache: dict[float, TimingNetwork],
+) -> Conflict:
     gaps = sorted(group, key=lambda h: _gap(h)[0])
     closest = gaps[0]
     gap, a_first = _gap(closest)
     # The drift that closes the episode: the least over its closest pairs (the bisection is exact
     # per pair; three pairs with the smallest gaps stand for the episode).
-    scale = min(_min_drift(net, h) for h in gaps[:3])
+    scale = min(_min_drift(net, h, cache) for h in gaps[:3])
     base = max(net.drift[a], net.drift[b])
     first, second = (a, b) if a_first else (b, a)
     mf, ms = models[first], models[second]

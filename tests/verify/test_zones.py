@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -36,7 +38,11 @@ def _span(net: TimingNetwork, r: str, loc: int) -> tuple[int, int | None]:
     return (loc, loc + 1) if loc < len(net.chains[r]) else (loc, None)
 
 
-@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+#: CCR_ZONE_EXAMPLES=400 for a thorough run (the default keeps the suite fast).
+EXAMPLES = int(os.environ.get("CCR_ZONE_EXAMPLES", "100"))
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(networks())
 def test_zones_and_stn_agree(net: TimingNetwork) -> None:
     z = explore(net)
