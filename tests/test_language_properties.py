@@ -39,6 +39,31 @@ instruction = st.one_of(
     ),
 )
 
+# The same with an optional control string, for the properties that concern speed shaping.
+CONTROLS = ["", ', "="', ', "++--"', ', "!"', ', "+="', ', "=-"', ', "!__!"', ', "=+++"']
+shaped_instruction = st.one_of(
+    st.builds(lambda d, c: f"move({{r}}, {d:.3f}{c})", st.floats(0.05, 1.5), st.sampled_from(CONTROLS)),
+    st.builds(
+        lambda kind, r, a, c: f"{kind}({{r}}, {r:.3f}, {a:.1f}{c})",
+        st.sampled_from(["circleLeft", "circleRight"]),
+        st.floats(0.25, 1.5),
+        st.floats(5.0, 400.0),
+        st.sampled_from(CONTROLS),
+    ),
+    st.builds(
+        lambda dx, dy, h, c: f"moveTo({{r}}, {{x}} + {dx:.2f}, {{y}} + {dy:.2f}, {h:.0f}{c})",
+        st.floats(-1.0, 1.0),
+        st.floats(0.5, 2.0),
+        st.sampled_from([0.0, 45.0, 90.0, 270.0]),
+        st.sampled_from(CONTROLS),
+    ),
+)
+shaped_show = st.lists(
+    st.fixed_dictionaries({r: st.lists(shaped_instruction, max_size=4) for r in ROBOTS[:2]}),
+    min_size=1,
+    max_size=2,
+)
+
 # A show: phases separated by synchronize(); per phase, per robot, a list of instructions.
 show = st.lists(
     st.fixed_dictionaries({r: st.lists(instruction, max_size=3) for r in ROBOTS[:2]}),
@@ -222,3 +247,13 @@ def test_a_cached_recompile_gives_the_same_plan(tmp_path: pathlib.Path) -> None:
     warm = compile_file(script, cache_dir=cache).plan.dumps()
     assert cold == warm
     assert any(cache.rglob("*.json")), "the cache stored nothing"
+
+
+@SLOW_OK
+@given(phases=shaped_show)
+def test_the_verifier_never_rejects_what_the_compiler_plans(phases: list[dict[str, list[str]]]) -> None:
+    """Compiled plans stay within the robot's limits as the limit checker measures them."""
+    from ccr.verify.limits import check_limits
+
+    plan = compiled(render(phases, None))
+    assert check_limits(plan) == [], [d.format() for d in check_limits(plan)]

@@ -2,8 +2,10 @@
 
 Speeds and wheel speeds are read from the plan's samples; accelerations are finite differences
 of consecutive samples (for the piecewise-linear speeds of the profiles these equal the exact
-acceleration away from the profile's corners, and never exceed it; a step in speed or
-curvature shows up as a large finite difference, which is right: no motor can follow one).
+acceleration away from the profile's corners, and never exceed it; a step in speed shows up as
+a large finite difference, which is right: no motor can follow one).  A curvature jump while
+moving steps the wheel speeds; it is allowed up to what the motor follows in one control period,
+the model the profiles are built to (see ``_curvature_joints``).
 Curvature is checked exactly on each segment's path pieces.  Each run of excess within one
 segment is one ``limit`` error at that segment's source line.
 """
@@ -19,7 +21,11 @@ from ccr.diagnostics import Diagnostic, error
 from ccr.timeline.plan import Plan, RobotPlan
 from ccr.verify.footprint import FloatArray
 
-__all__ = ["DEFAULT_TOLERANCE", "check_limits"]
+__all__ = ["CONTROL_PERIOD", "DEFAULT_TOLERANCE", "check_limits"]
+
+#: The EV3 player's control period (s): a speed step the motor completes within one period at
+#: its acceleration limit is followable (the same model the profiles use at curvature jumps).
+CONTROL_PERIOD = 0.02
 
 #: Relative slack over each limit before it counts: samples are rounded and profiles are
 #: tabulated, so a plan that is exactly at a limit must not be flagged.
@@ -51,14 +57,69 @@ def _runs(mask: npt.NDArray[np.bool_], labels: npt.NDArray[np.int64]) -> list[tu
     return out
 
 
-def _quantities(rp: RobotPlan) -> list[_Quantity]:
+@dataclass(frozen=True, slots=True)
+class _Joint:
+    """A curvature jump while moving: the wheel speeds step by ``step`` (deg/s) at ``t``."""
+
+    t: float
+    step: float
+    seg_index: int
+
+
+def _curvature_joints(rp: RobotPlan) -> list[_Joint]:
+    """Where the path's curvature jumps while the robot moves.
+
+    Exact instructions chained with ``=`` (a straight into a circle) and Dubins fallback paths
+    have such jumps.  The wheel speeds then step by ``v |dk| b/2``; the profiles cap ``v`` so that
+    the step is one the motor follows within one control period (``max_wheel_acceleration``
+    times the period, see docs/control-strings.md).  The checker uses the same model: the step is
+    allowed on top of the ordinary acceleration in the sample interval that contains it, and a
+    step larger than the motor can follow is an error of its own.
+    """
+    rt = rp.decl.type
+    per_m = rt.wheel_deg_per_metre() * rt.track_width / 2.0
+    joints: list[_Joint] = []
+    prev_k: float | None = None
+    prev_end_speed = 0.0
+    for j, ps in enumerate(rp.segments):
+        path = ps.motion.path
+        prof = ps.motion.profile
+        pieces = [p for p in path.pieces if p.length > 0.0] if path is not None else []
+        if not pieces:
+            prev_k, prev_end_speed = None, 0.0
+            continue
+        if prev_k is not None and prev_end_speed > 0.0:
+            dk = abs(pieces[0].k_start - prev_k)
+            if dk > 1e-9:
+                joints.append(_Joint(ps.t_start, prev_end_speed * dk * per_m, j))
+        s_at = 0.0
+        for a, b in zip(pieces, pieces[1:], strict=False):
+            s_at += a.length
+            dk = abs(b.k_start - a.k_end)
+            if dk <= 1e-9 or a.gear != b.gear:
+                continue
+            t_local = float(np.interp(s_at, prof.s, prof.t))
+            v = float(np.interp(t_local, prof.t, prof.v))
+            if v > 0.0:
+                joints.append(_Joint(ps.t_start + t_local, v * dk * per_m, j))
+        prev_k = pieces[-1].k_end
+        prev_end_speed = prof.end_speed
+    return joints
+
+
+def _quantities(rp: RobotPlan, joints: list[_Joint]) -> list[_Quantity]:
     rt = rp.decl.type
     s = rp.samples
     t = s.t
     dt = np.diff(t)
     safe_dt = np.where(dt > 0.0, dt, np.inf)
     wheel = np.maximum(np.abs(s.wheel_left), np.abs(s.wheel_right))
-    wheel_acc = np.maximum(np.abs(np.diff(s.wheel_left)), np.abs(np.diff(s.wheel_right))) / safe_dt
+    wheel_change = np.maximum(np.abs(np.diff(s.wheel_left)), np.abs(np.diff(s.wheel_right)))
+    for jt in joints:
+        k = int(np.searchsorted(t, jt.t, side="right")) - 1
+        if 0 <= k < wheel_change.size:
+            wheel_change[k] = max(0.0, wheel_change[k] - jt.step)
+    wheel_acc = wheel_change / safe_dt
     acc = np.abs(np.diff(s.v)) / safe_dt
     return [
         _Quantity("speed", "m/s", rt.max_speed, np.abs(s.v), t, t, 2),
@@ -87,7 +148,18 @@ def check_limits(plan: Plan, tolerance: float = DEFAULT_TOLERANCE) -> list[Diagn
     diags: list[Diagnostic] = []
     for rp in plan.robots:
         rt = rp.decl.type
-        for q in _quantities(rp):
+        joints = _curvature_joints(rp)
+        followable = rt.max_wheel_acceleration * CONTROL_PERIOD * (1.0 + tolerance) + 1e-9
+        for jt in joints:
+            if jt.step > followable:
+                msg = (
+                    f"{rp.name}: the curvature jumps at {jt.t:.2f} s while driving, stepping the "
+                    f"wheel speeds by {jt.step:.0f} deg/s, more than the motor follows in one "
+                    f"{CONTROL_PERIOD * 1000:.0f} ms period ({_what(rp, jt.seg_index)})"
+                )
+                src = rp.segments[jt.seg_index].segment.src
+                diags.append(error("limit", msg, src, (rp.name,), jt.t, jt.t))
+        for q in _quantities(rp, joints):
             bound = q.limit * (1.0 + tolerance) + 1e-9
             over = q.values > bound
             if not over.any():
