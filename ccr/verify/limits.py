@@ -12,6 +12,7 @@ segment is one ``limit`` error at that segment's source line.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,7 +94,7 @@ def _curvature_joints(rp: RobotPlan) -> list[_Joint]:
             if dk > 1e-9:
                 joints.append(_Joint(ps.t_start, prev_end_speed * dk * per_m, j))
         s_at = 0.0
-        for a, b in zip(pieces, pieces[1:], strict=False):
+        for a, b in itertools.pairwise(pieces):
             s_at += a.length
             dk = abs(b.k_start - a.k_end)
             if dk <= 1e-9 or a.gear != b.gear:
