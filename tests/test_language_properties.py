@@ -6,6 +6,7 @@ import math
 import os
 import pathlib
 import random
+from typing import Any
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -65,18 +66,24 @@ shaped_show = st.lists(
 )
 
 # A show: phases separated by synchronize(); per phase, per robot, a list of instructions.
+# Each phase ends with a barrier over all three robots ("") or over a pair ("A,B" ...).
 show = st.lists(
-    st.fixed_dictionaries({r: st.lists(instruction, max_size=3) for r in ROBOTS[:2]}),
+    st.fixed_dictionaries(
+        {
+            **{r: st.lists(instruction, max_size=3) for r in ROBOTS},
+            "sync": st.sampled_from(["", "A,B", "B,C", "A,C"]),
+        }
+    ),
     min_size=1,
     max_size=3,
 )
 
 
-def render(phases: list[dict[str, list[str]]], order_seed: int | None) -> str:
+def render(phases: list[dict[str, Any]], order_seed: int | None) -> str:
     """Script text; with a seed, each phase's instructions are randomly interleaved."""
     rng = random.Random(order_seed)
     lines = [HEADER]
-    robots = list(phases[0])
+    robots = [r for r in phases[0] if r in ROBOTS]
     for r in robots:
         x, y, h = START[r]
         lines.append(f'{r.lower()} = robot("{r}", color(100, 100, 100))\ninitialPose({r.lower()}, {x}, {y}, {h})\n')
@@ -89,7 +96,8 @@ def render(phases: list[dict[str, list[str]]], order_seed: int | None) -> str:
             rng.shuffle(order)
         for r in order:
             lines.append(queues[r].pop(0) + "\n")
-        lines.append("synchronize()\n")
+        members = [m.lower() for m in str(phase.get("sync", "")).split(",") if m]
+        lines.append(f"synchronize({', '.join(members)})\n")
     return "".join(lines)
 
 
@@ -113,7 +121,7 @@ SLOW_OK = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[
 
 @SLOW_OK
 @given(phases=show, seed=st.integers(0, 2**16))
-def test_interleaving_between_barriers_does_not_change_the_plan(phases: list[dict[str, list[str]]], seed: int) -> None:
+def test_interleaving_between_barriers_does_not_change_the_plan(phases: list[dict[str, Any]], seed: int) -> None:
     grouped = compiled(render(phases, None))
     shuffled = compiled(render(phases, seed))
     assert without_src(grouped.to_json()) == without_src(shuffled.to_json())
@@ -121,7 +129,7 @@ def test_interleaving_between_barriers_does_not_change_the_plan(phases: list[dic
 
 @SLOW_OK
 @given(phases=show)
-def test_sampled_end_poses_are_exact(phases: list[dict[str, list[str]]]) -> None:
+def test_sampled_end_poses_are_exact(phases: list[dict[str, Any]]) -> None:
     plan = compiled(render(phases, None))
     for rp in plan.robots:
         for ps in rp.segments:
@@ -136,7 +144,7 @@ def test_sampled_end_poses_are_exact(phases: list[dict[str, list[str]]]) -> None
 
 @SLOW_OK
 @given(phases=show)
-def test_physics_limits_hold_at_every_sample(phases: list[dict[str, list[str]]]) -> None:
+def test_physics_limits_hold_at_every_sample(phases: list[dict[str, Any]]) -> None:
     plan = compiled(render(phases, None))
     for rp in plan.robots:
         rtype = rp.decl.type
@@ -155,7 +163,7 @@ def test_physics_limits_hold_at_every_sample(phases: list[dict[str, list[str]]])
 
 @SLOW_OK
 @given(phases=show)
-def test_barriers_release_at_the_latest_arrival_and_waiters_hold_still(phases: list[dict[str, list[str]]]) -> None:
+def test_barriers_release_at_the_latest_arrival_and_waiters_hold_still(phases: list[dict[str, Any]]) -> None:
     plan = compiled(render(phases, None))
     for pb in plan.barriers:
         assert pb.t == max(t for _, t in pb.arrivals)
@@ -228,7 +236,7 @@ def test_garbage_arguments_never_escape_as_a_traceback(calls: list[tuple[str, li
 
 @SLOW_OK
 @given(phases=show)
-def test_the_same_script_compiles_to_the_same_plan_twice(phases: list[dict[str, list[str]]]) -> None:
+def test_the_same_script_compiles_to_the_same_plan_twice(phases: list[dict[str, Any]]) -> None:
     text = render(phases, None)
     assert compiled(text).dumps() == compiled(text).dumps()
 
@@ -251,7 +259,7 @@ def test_a_cached_recompile_gives_the_same_plan(tmp_path: pathlib.Path) -> None:
 
 @SLOW_OK
 @given(phases=shaped_show)
-def test_the_verifier_never_rejects_what_the_compiler_plans(phases: list[dict[str, list[str]]]) -> None:
+def test_the_verifier_never_rejects_what_the_compiler_plans(phases: list[dict[str, Any]]) -> None:
     """Compiled plans stay within the robot's limits as the limit checker measures them."""
     from ccr.verify.limits import check_limits
 
