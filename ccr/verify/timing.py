@@ -36,10 +36,11 @@ import numpy as np
 import numpy.typing as npt
 
 from ccr.diagnostics import Diagnostic, SrcLoc, error
-from ccr.timeline.plan import Plan, RobotPlan
+from ccr.timeline.plan import Plan, RobotPlan, sample_times
 from ccr.timeline.timeline import Timeline
-from ccr.verify.footprint import footprint_corners, rect_separation
-from ccr.verify.stn import Span, Step, TimingNetwork, Witness
+from ccr.verify.footprint import footprint_corners, rect_separation, rect_signed_distance
+from ccr.verify.geometry import RobotMotion, find_episodes
+from ccr.verify.stn import PosSpan, Span, Step, TimingNetwork, Witness
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -123,6 +124,29 @@ class _RobotModel:
     heading: FloatArray = field(default_factory=lambda: np.zeros(0))
     xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     cell_step: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    leaves: _Leaves | None = None
+
+
+@dataclass
+class _Leaves:
+    """The finest units of a robot's chain, in chain order: every cell of a move or a wait, and
+    each barrier stand and the final rest (whole).  ``piece_lo[i]:piece_hi[i]`` are piece
+    ``i``'s leaves.  Boxes are per leaf, so a piece pair meets in space at the leaf level when some
+    pair of their leaves' boxes does: the union of the leaf boxes covers the piece's swept area
+    more tightly than the piece's own box."""
+
+    span0: IntArray
+    span1: IntArray  # -1: for ever (the rest)
+    s0: IntArray
+    s1: IntArray
+    t0: FloatArray
+    t1: FloatArray
+    move: npt.NDArray[np.bool_]
+    boxes: FloatArray
+    lo: FloatArray  # axis-aligned bounds of the boxes
+    hi: FloatArray
+    piece_lo: IntArray
+    piece_hi: IntArray
 
 
 @dataclass
@@ -288,25 +312,92 @@ def _cut_pieces(m: _RobotModel, net: TimingNetwork) -> None:
 
 def _boxes(m: _RobotModel, ranges: Sequence[tuple[int, int]]) -> FloatArray:
     """Oriented boxes (k, 4, 2) containing the swept footprint over sample ranges (inclusive)."""
-    out = np.empty((len(ranges), 4, 2))
-    hd = m.heading
-    for idx, (a, b) in enumerate(ranges):
-        c = m.corners[a : b + 1]
-        h = math.radians(float(hd[(a + b) // 2]))
-        u = np.array([math.sin(h), math.cos(h)])
-        v = np.array([math.cos(h), -math.sin(h)])
-        pu = c @ u
-        pv = c @ v
-        margin = 0.0
-        if b > a:
-            disp = np.linalg.norm(np.diff(c, axis=0), axis=-1).max()
-            # A point moving along a short arc stays within half its length of an end sample.
-            margin = 0.5 * 1.05 * float(disp) + 1e-6
-        u0, u1 = pu.min() - margin, pu.max() + margin
-        v0, v1 = pv.min() - margin, pv.max() + margin
-        corners = [(u1, v0), (u0, v0), (u0, v1), (u1, v1)]
-        out[idx] = [[cu * u[0] + cv * v[0], cu * u[1] + cv * v[1]] for cu, cv in corners]
+    if not ranges:
+        return np.empty((0, 4, 2))
+    arr = np.asarray(ranges, dtype=np.int64).reshape(-1, 2)
+    return _boxes_of(m.corners, m.heading, arr[:, 0], arr[:, 1])
+
+
+#: Sample-index rows processed at once by :func:`_boxes_of` (bounds the padded arrays).
+_BOX_CHUNK = 200_000
+
+
+def _boxes_of(corners: FloatArray, heading: FloatArray, a: IntArray, b: IntArray) -> FloatArray:
+    """Vectorised :func:`_boxes`: ranges ``a[i]..b[i]`` of ``corners`` (n, 4, 2).
+
+    Ranges are padded to a common length by repeating their last sample, which changes neither
+    the extent of the projections nor the largest motion between consecutive samples.  Each box
+    is aligned with the range's middle heading; half the largest corner motion between samples
+    covers the footprint between them (a point moving along a short arc stays within half its
+    length of an end sample).
+    """
+    out = np.empty((len(a), 4, 2))
+    if len(a) == 0:
+        return out
+    length = b - a + 1
+    order = np.argsort(length, kind="stable")
+    start = 0
+    while start < len(order):
+        width = int(length[order[min(len(order) - 1, start)]])
+        take = max(1, _BOX_CHUNK // max(width, 1))
+        # Rows of similar length together, so the padding stays small.
+        idx_rows = order[start : start + take]
+        width = int(length[idx_rows].max())
+        idx = np.minimum(a[idx_rows, None] + np.arange(width)[None, :], b[idx_rows, None])
+        c = corners[idx]  # (k, w, 4, 2)
+        h = np.radians(heading[(a[idx_rows] + b[idx_rows]) // 2])
+        u = np.stack([np.sin(h), np.cos(h)], -1)
+        v = np.stack([np.cos(h), -np.sin(h)], -1)
+        pu = np.einsum("kwcd,kd->kwc", c, u)
+        pv = np.einsum("kwcd,kd->kwc", c, v)
+        if width > 1:
+            disp = np.linalg.norm(np.diff(c, axis=1), axis=-1).max(axis=(1, 2))
+            margin = np.where(length[idx_rows] > 1, 0.5 * 1.05 * disp + 1e-6, 0.0)
+        else:
+            margin = np.zeros(len(idx_rows))
+        u0 = pu.min(axis=(1, 2)) - margin
+        u1 = pu.max(axis=(1, 2)) + margin
+        v0 = pv.min(axis=(1, 2)) - margin
+        v1 = pv.max(axis=(1, 2)) + margin
+        cu = np.stack([u1, u0, u0, u1], -1)
+        cv = np.stack([v0, v0, v1, v1], -1)
+        out[idx_rows] = cu[..., None] * u[:, None, :] + cv[..., None] * v[:, None, :]
+        start += take
     return out
+
+
+def _make_leaves(m: _RobotModel, net: TimingNetwork) -> _Leaves:
+    """Cells of every piece (a barrier stand and the rest are one leaf each), with their boxes."""
+    tb = net.nominal.boundary[m.name]
+    sp0: list[int] = []
+    sp1: list[int] = []
+    mv: list[bool] = []
+    plo: list[int] = []
+    phi: list[int] = []
+    for p in m.pieces:
+        plo.append(len(sp0))
+        if p.kind in ("move", "wait"):
+            assert p.span[1] is not None
+            for k in range(p.span[0], p.span[1]):
+                sp0.append(k)
+                sp1.append(k + 1)
+                mv.append(p.kind == "move")
+        else:
+            sp0.append(p.span[0])
+            sp1.append(-1 if p.span[1] is None else p.span[1])
+            mv.append(False)
+        phi.append(len(sp0))
+    span0 = np.array(sp0, dtype=np.int64)
+    span1 = np.array(sp1, dtype=np.int64)
+    s0 = m.bnd_sample[span0]
+    s1 = np.where(span1 >= 0, m.bnd_sample[np.maximum(span1, 0)], s0)
+    t0 = tb[span0]
+    t1 = np.where(span1 >= 0, tb[np.maximum(span1, 0)], np.inf)
+    boxes = _boxes_of(m.corners, m.heading, s0, s1)
+    return _Leaves(
+        span0, span1, s0, s1, t0, t1, np.array(mv, dtype=np.bool_), boxes, boxes.min(axis=1), boxes.max(axis=1),
+        np.array(plo, dtype=np.int64), np.array(phi, dtype=np.int64),
+    )
 
 
 # --- the analysis ------------------------------------------------------------------------------
@@ -323,6 +414,10 @@ class _Hit:
     ta: tuple[float, float]
     tb: tuple[float, float]
     witness: Witness
+    # Positions for the drift bisection: the cells' boundaries, or points inside them (near misses).
+    pos_a: PosSpan | None = None
+    pos_b: PosSpan | None = None
+    near: bool = False
 
 
 def _candidates(
@@ -364,78 +459,292 @@ def _candidates(
     return list(zip(ia[hit].tolist(), ib[hit].tolist(), strict=True))
 
 
-def _splittable(p: Piece) -> bool:
-    return p.kind == "move" and p.cells[1] - p.cells[0] > 1
+#: Stretch (s) at which a near miss is decided: both robots' sub-intervals at most this long.
+#: At zero drift, planned time gaps of more than about twice this are told apart.
+NEAR_RESOLUTION = 0.0025
+#: Nodes of the near-miss search per cell pair; beyond it the pair is reported (conservative).
+_NEAR_BUDGET = 4000
+#: Leaf pairs tested with separating axes at once (bounds the temporary arrays).
+_SAT_CHUNK = 100_000
 
 
-def _split(m: _RobotModel, p: Piece) -> tuple[Piece, Piece]:
-    c0, c1 = p.cells
-    mid = (c0 + c1) // 2
-    sp = int(m.cell_step[mid])
-    assert p.span[1] is not None
-    s_mid = int(m.bnd_sample[sp])
-    t_mid = float(m.sample_t[s_mid])
-    left = Piece(
-        p.robot, p.index, (p.span[0], sp), (p.samples[0], s_mid), (c0, mid), p.kind, p.segment, None, p.t0, t_mid
-    )
-    right = Piece(
-        p.robot, p.index, (sp, p.span[1]), (s_mid, p.samples[1]), (mid, c1), p.kind, p.segment, None, t_mid, p.t1
-    )
-    return left, right
+def _plan_grid(plan: Plan) -> FloatArray:
+    """The sample times the geometric checker uses (the plan's own grid)."""
+    if plan.robots:
+        t = plan.robots[0].samples.t
+        if all(rp.samples.t.shape == t.shape for rp in plan.robots) and t.size:
+            return np.asarray(t, dtype=np.float64)
+    return sample_times(plan.duration, plan.dt)
 
 
-def _apart(pa: Piece, pb: Piece) -> bool:
-    """Planned occupancies do not overlap (open intervals)."""
-    return pa.t1 <= pb.t0 + 1e-9 or pb.t1 <= pa.t0 + 1e-9
+class _Geometry:
+    """Exact footprints on demand, and the nominal contacts of robot pairs.
 
-
-def _refine(
-    ma: _RobotModel,
-    mb: _RobotModel,
-    net: TimingNetwork,
-    pa: Piece,
-    pb: Piece,
-    stats: dict[str, float],
-) -> list[tuple[Piece, Piece, Witness]]:
-    """Split a candidate pair down to cells; keep the parts that meet in space and can in time.
-
-    A part pair is dropped as soon as its boxes are apart or no admissible timing overlaps it;
-    parts that overlap in planned time are split until apart, and if both are single cells they
-    are a contact in the plan itself (the geometric checker's business).  What is left are
-    cell-sized pairs: precise gaps and few false alarms from the boxes.
+    ``touch`` runs the geometric checker's own episode search (:func:`find_episodes` on exact
+    footprint distances with its motion bound) on the window asked about: timing leaves out
+    exactly the contacts that geometry reports as ``collision``, without checking the whole show
+    twice.
     """
-    out: list[tuple[Piece, Piece, Witness]] = []
-    stack = [(pa, pb, True)]
+
+    def __init__(self, plan: Plan, clearance: float) -> None:
+        self.plan = plan
+        self.clearance = clearance
+        self.grid = _plan_grid(plan)
+        self._motions: dict[str, RobotMotion] = {}
+
+    def motion(self, robot: str) -> RobotMotion:
+        """The geometric checker's view of one robot (built once)."""
+        m = self._motions.get(robot)
+        if m is None:
+            m = self._motions[robot] = RobotMotion(self.plan.robot(robot), self.grid, self.clearance)
+        return m
+
+    def touch(self, a: str, b: str, t0: float, t1: float) -> bool:
+        """Do ``a`` and ``b`` come closer than the clearance at some equal planned time in [t0, t1]?"""
+        grid = self.grid
+        n = grid.size
+        if n < 2:
+            return False
+        s0 = max(0, int(np.searchsorted(grid, t0, side="right")) - 1)
+        s1 = min(n - 1, int(np.searchsorted(grid, min(t1, float(grid[-1])), side="left")))
+        s1 = max(s1, min(s0 + 1, n - 1))
+        ma, mb = self.motion(a), self.motion(b)
+        sl = slice(s0, s1 + 1)
+
+        def dist_at(times: FloatArray) -> FloatArray:
+            return rect_signed_distance(ma.corners_at(times), mb.corners_at(times))
+
+        def bound(ta: FloatArray, tb: FloatArray) -> FloatArray:
+            return ma.delta_between(ta, tb) + mb.delta_between(ta, tb)
+
+        f = rect_signed_distance(ma.corners[sl], mb.corners[sl])
+        delta = ma.delta[s0:s1] + mb.delta[s0:s1]
+        return bool(find_episodes(grid[sl], f, delta, dist_at, bound, self.clearance))
+
+    def box(self, robot: str, t0: float, t1: float, moving: bool) -> FloatArray:
+        """An oriented box (1, 4, 2) holding the robot's inflated footprint over [t0, t1].
+
+        Sampled at both ends and the middle; the motion bound of the geometric checker between
+        samples, halved, covers the poses in between (a point that moves at most ``d`` stays
+        within ``d / 2`` of one of the two end points).
+        """
+        m = self.motion(robot)
+        times = np.array([t0, 0.5 * (t0 + t1), t1]) if moving and t1 > t0 else np.array([t0])
+        c = m.corners_at(times, self.clearance / 2.0)
+        margin = 0.5 * float(m.delta_between(times[:-1], times[1:]).max()) if times.size > 1 else 0.0
+        mid = c[c.shape[0] // 2]
+        u = mid[0] - mid[1]
+        u = u / max(float(np.linalg.norm(u)), 1e-12)
+        v = np.array([u[1], -u[0]])
+        pu = c.reshape(-1, 2) @ u
+        pv = c.reshape(-1, 2) @ v
+        u0, u1 = pu.min() - margin, pu.max() + margin
+        v0, v1 = pv.min() - margin, pv.max() + margin
+        pts = [(u1, v0), (u0, v0), (u0, v1), (u1, v1)]
+        return np.array([[[cu * u[0] + cv * v[0], cu * u[1] + cv * v[1]] for cu, cv in pts]])
+
+
+def _leaf_pairs(
+    la: _Leaves, lb: _Leaves, ia: IntArray, ib: IntArray
+) -> tuple[IntArray, IntArray, IntArray]:
+    """Leaf pairs of the candidate piece pairs whose boxes meet: (candidate, leaf of a, leaf of b)."""
+    na = la.piece_hi[ia] - la.piece_lo[ia]
+    nb = lb.piece_hi[ib] - lb.piece_lo[ib]
+    cnt = na * nb
+    total = int(cnt.sum())
+    cand = np.repeat(np.arange(len(ia)), cnt)
+    off = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    xa = la.piece_lo[ia][cand] + off // nb[cand]
+    xb = lb.piece_lo[ib][cand] + off % nb[cand]
+    keep = (
+        (la.lo[xa, 0] <= lb.hi[xb, 0])
+        & (lb.lo[xb, 0] <= la.hi[xa, 0])
+        & (la.lo[xa, 1] <= lb.hi[xb, 1])
+        & (lb.lo[xb, 1] <= la.hi[xa, 1])
+    )
+    cand, xa, xb = cand[keep], xa[keep], xb[keep]
+    hit = np.zeros(len(cand), dtype=np.bool_)
+    for k in range(0, len(cand), _SAT_CHUNK):
+        sl = slice(k, k + _SAT_CHUNK)
+        hit[sl] = rect_separation(la.boxes[xa[sl]], lb.boxes[xb[sl]]) <= 0.0
+    return cand[hit], xa[hit], xb[hit]
+
+
+@dataclass
+class _Side:
+    """One robot's side of a leaf pair: which robot, its leaf, where it is in the chain."""
+
+    robot: str
+    leaves: _Leaves
+    leaf: int
+    bounds: FloatArray  # nominal boundary times of its chain
+
+    @property
+    def moving(self) -> bool:
+        return bool(self.leaves.move[self.leaf])
+
+    def span(self) -> Span:
+        s1 = int(self.leaves.span1[self.leaf])
+        return (int(self.leaves.span0[self.leaf]), None if s1 < 0 else s1)
+
+    def times(self) -> tuple[float, float]:
+        return float(self.leaves.t0[self.leaf]), float(self.leaves.t1[self.leaf])
+
+    def positions(self, t0: float, t1: float) -> PosSpan:
+        """Chain positions of a planned sub-interval of the leaf (a move cell drifts evenly)."""
+        p0, p1 = self.span()
+        if not self.moving or p1 is None:
+            return (float(p0), None if p1 is None else float(p1))
+        c0, c1 = float(self.bounds[p0]), float(self.bounds[p1])
+        d = c1 - c0
+        if d <= 0.0:
+            return (float(p0), float(p1))
+
+        def at(t: float) -> float:
+            return p0 + min(1.0, max(0.0, (t - c0) / d))
+
+        return (at(t0), at(t1))
+
+
+def _near_miss(
+    net: TimingNetwork, geo: _Geometry, sa: _Side, sb: _Side, stats: dict[str, float]
+) -> tuple[tuple[float, float], tuple[float, float], PosSpan, PosSpan, Witness] | None:
+    """Can two cells that overlap in planned time, without touching in the plan, touch?
+
+    Bisects both cells' planned intervals (the moving ones) down to :data:`NEAR_RESOLUTION`,
+    keeping sub-interval pairs whose boxes meet and that some admissible timing overlaps (exact,
+    on positions inside the cells: every stretch of a cell drifts like the cell).  A pair that
+    survives to the resolution is a conflict.
+    """
+    a0, a1 = sa.times()
+    b0, b1 = sb.times()
+    if not math.isfinite(a1):
+        a1 = max(a0, b1)
+    if not math.isfinite(b1):
+        b1 = max(b0, a1)
+    stack = [(a0, a1, b0, b1)]
+    nodes = 0
     while stack:
-        a, b, tested_space = stack.pop()
-        if not tested_space:
-            bx = _boxes(ma, [a.samples])
-            by = _boxes(mb, [b.samples])
-            if float(rect_separation(bx, by)[0]) > 0.0:
-                continue
-        apart = _apart(a, b)
+        x0, x1, y0, y1 = stack.pop()
+        nodes += 1
+        stats["near_nodes"] += 1
+        if float(rect_separation(geo.box(sa.robot, x0, x1, sa.moving), geo.box(sb.robot, y0, y1, sb.moving))[0]) > 0.0:
+            continue
+        pa, pb = sa.positions(x0, x1), sb.positions(y0, y1)
+        gap = max(y0 - x1, x0 - y1)
         w: Witness | None = None
-        if apart:
+        if gap >= -1e-9:
             stats["queries"] += 1
-            w = net.can_overlap(a.robot, a.span, b.robot, b.span)
+            w = net.can_overlap_at(sa.robot, pa, sb.robot, pb)
             if w is None:
                 continue
-        if not _splittable(a) and not _splittable(b):
-            if w is not None:
-                # One confirmed cell pair proves the candidate; the search visits the parts
-                # closest in planned time first, so it is also (nearly) the smallest gap.
-                out.append((a, b, w))
-                return out
-            continue
-        split_a = _splittable(a) and (not _splittable(b) or a.t1 - a.t0 >= b.t1 - b.t0)
-        kids = (
-            [(x, b, False) for x in _split(ma, a)]
-            if split_a
-            else [(a, y, False) for y in _split(mb, b)]
-        )
-        kids.sort(key=lambda k: -_planned_gap(k[0], k[1]))
+        fine_a = not sa.moving or x1 - x0 <= NEAR_RESOLUTION
+        fine_b = not sb.moving or y1 - y0 <= NEAR_RESOLUTION
+        if (fine_a and fine_b) or nodes >= _NEAR_BUDGET:
+            if w is None:
+                # They overlap in the plan itself: the plan's times are the witness.
+                times = {(sa.robot, pa[0]): x0, (sb.robot, pb[0]): y0}
+                if pa[1] is not None:
+                    times[(sa.robot, pa[1])] = x1
+                if pb[1] is not None:
+                    times[(sb.robot, pb[1])] = y1
+                w = Witness(times)  # type: ignore[arg-type]
+            return (x0, x1), (y0, y1), pa, pb, w
+        if not fine_a and (fine_b or x1 - x0 >= y1 - y0):
+            xm = 0.5 * (x0 + x1)
+            kids = [(x0, xm, y0, y1), (xm, x1, y0, y1)]
+        else:
+            ym = 0.5 * (y0 + y1)
+            kids = [(x0, x1, y0, ym), (x0, x1, ym, y1)]
+        # Closest in planned time last on the stack: searched first.
+        kids.sort(key=lambda k: -max(k[2] - k[1], k[0] - k[3]))
         stack.extend(kids)
-    return out
+    return None
+
+
+def _pair_hits(
+    a: str,
+    b: str,
+    models: dict[str, _RobotModel],
+    net: TimingNetwork,
+    boxes: dict[str, FloatArray],
+    geo: _Geometry,
+    stats: dict[str, float],
+) -> list[_Hit]:
+    """The confirmed conflicts of two robots: one per candidate piece pair at most.
+
+    Every candidate is examined at its leaves (cells) whose boxes meet, closest in planned time
+    first.  Cells that overlap in planned time are near misses (:func:`_near_miss`) unless the
+    robots touch there in the plan (geometry's ``collision``).  Cells apart in planned time are
+    decided exactly; when one pair cannot overlap, no pair further apart in the same order can
+    (the first robot's earlier cells end earlier, the second's later cells start later), so those
+    are skipped.
+    """
+    ma, mb = models[a], models[b]
+    la, lb = ma.leaves, mb.leaves
+    assert la is not None and lb is not None
+    cands = _candidates(ma, mb, net, boxes)
+    stats["candidates"] += len(cands)
+    if not cands:
+        return []
+    ia = np.array([c[0] for c in cands], dtype=np.int64)
+    ib = np.array([c[1] for c in cands], dtype=np.int64)
+    cand, xa, xb = _leaf_pairs(la, lb, ia, ib)
+    g_ab = lb.t0[xb] - la.t1[xa]
+    g_ba = la.t0[xa] - lb.t1[xb]
+    gap = np.maximum(g_ab, g_ba)
+    a_first = g_ab >= g_ba
+    order = np.lexsort((gap, cand))
+    cand, xa, xb, gap, a_first = cand[order], xa[order], xb[order], gap[order], a_first[order]
+    cuts = np.flatnonzero(np.diff(cand)) + 1
+    tba, tbb = net.nominal.boundary[a], net.nominal.boundary[b]
+    hits: list[_Hit] = []
+    for lo_i, hi_i in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(cand)]]), strict=True):
+        c = int(cand[lo_i])
+        pia, pib = int(ia[c]), int(ib[c])
+        rows = np.arange(lo_i, hi_i)
+        found: _Hit | None = None
+        for r in rows[gap[rows] < -1e-9]:
+            sa = _Side(a, la, int(xa[r]), tba)
+            sb = _Side(b, lb, int(xb[r]), tbb)
+            if not sa.moving and not sb.moving:
+                continue  # both standing where their boxes meet: a contact of the plan, if any
+            ta, tb = sa.times(), sb.times()
+            t_lo = max(ta[0], tb[0])
+            t_hi = min(ta[1], tb[1])
+            if geo.touch(a, b, t_lo, t_hi):
+                continue  # they touch in the plan: geometry's ``collision``
+            stats["near_misses"] += 1
+            got = _near_miss(net, geo, sa, sb, stats)
+            if got is not None:
+                ta_, tb_, pa, pb, w = got
+                found = _Hit(a, b, pia, pib, sa.span(), sb.span(), ta_, tb_, w, pa, pb, near=True)
+                break
+        if found is None:
+            apart = rows[gap[rows] >= -1e-9]
+            alive = np.ones(len(apart), dtype=np.bool_)
+            fa, ja, jb = a_first[apart], xa[apart], xb[apart]
+            while True:
+                live = np.flatnonzero(alive)
+                if live.size == 0:
+                    break
+                k = int(live[0])
+                r = int(apart[k])
+                sa = _Side(a, la, int(xa[r]), tba)
+                sb = _Side(b, lb, int(xb[r]), tbb)
+                stats["queries"] += 1
+                wit = net.can_overlap(a, sa.span(), b, sb.span())
+                if wit is not None:
+                    found = _Hit(a, b, pia, pib, sa.span(), sb.span(), sa.times(), sb.times(), wit)
+                    break
+                if fa[k]:
+                    alive &= ~(fa & (ja <= ja[k]) & (jb >= jb[k]))
+                else:
+                    alive &= ~(~fa & (ja >= ja[k]) & (jb <= jb[k]))
+                alive[k] = False
+        if found is not None:
+            hits.append(found)
+    return hits
 
 
 def _planned_gap(a: Piece, b: Piece) -> float:
@@ -458,17 +767,16 @@ def analyze_timing(plan: Plan, timeline: Timeline, drift: float = 0.05, clearanc
         _sample_robot(m, net, plan.dt, clearance)
         _cut_pieces(m, net)
     boxes = {r: _boxes(m, [p.samples for p in m.pieces]) for r, m in models.items()}
+    for m in models.values():
+        m.leaves = _make_leaves(m, net)
+    geo = _Geometry(plan, clearance)
     names = [rp.name for rp in plan.robots]
     hits: list[_Hit] = []
-    stats = {"candidates": 0.0, "queries": 0.0}
+    stats = {"candidates": 0.0, "queries": 0.0, "near_misses": 0.0, "near_nodes": 0.0}
     for i, a in enumerate(names):
         for b in names[i + 1 :]:
-            ma, mb = models[a], models[b]
-            for ia, ib in _candidates(ma, mb, net, boxes):
-                stats["candidates"] += 1
-                for x, y, w in _refine(ma, mb, net, ma.pieces[ia], mb.pieces[ib], stats):
-                    hits.append(_Hit(a, b, ia, ib, x.span, y.span, (x.t0, x.t1), (y.t0, y.t1), w))
-    conflicts = _episodes(hits, net, models)
+            hits.extend(_pair_hits(a, b, models, net, boxes, geo, stats))
+    conflicts = _episodes(hits, net, models, geo)
     diags = [_diagnostic(c, models, drift) for c in conflicts]
     report = TimingReport(
         network=net,
@@ -485,8 +793,15 @@ def analyze_timing(plan: Plan, timeline: Timeline, drift: float = 0.05, clearanc
     return report
 
 
-def _episodes(hits: list[_Hit], net: TimingNetwork, models: dict[str, _RobotModel]) -> list[Conflict]:
-    """Merge conflicting pairs of adjacent pieces into episodes; measure each one."""
+def _episodes(
+    hits: list[_Hit], net: TimingNetwork, models: dict[str, _RobotModel], geo: _Geometry
+) -> list[Conflict]:
+    """Merge conflicting pairs of adjacent pieces into episodes; measure each one.
+
+    An episode during which the two robots touch in the plan is the geometric checker's
+    ``collision`` already (the cells beside a contact can always be pushed into it): it is not
+    reported a second time as a ``drift-collision``.
+    """
     by_pair: dict[tuple[str, str], list[_Hit]] = {}
     for h in hits:
         by_pair.setdefault((h.a, h.b), []).append(h)
@@ -512,6 +827,12 @@ def _episodes(hits: list[_Hit], net: TimingNetwork, models: dict[str, _RobotMode
                         if nb in by_key and nb not in seen:
                             seen.add(nb)
                             todo.append(nb)
+            starts = [t for h in group for t in (h.ta[0], h.tb[0])]
+            ends = [t for h in group for t in (h.ta[1], h.tb[1]) if math.isfinite(t)]
+            t_lo = min(starts)
+            t_hi = max(ends, default=t_lo)
+            if geo.touch(a, b, t_lo, max(t_hi, t_lo)):
+                continue
             out.append(_measure(len(out), a, b, group, net, models, cache))
     out.sort(key=lambda c: c.t_start)
     return [Conflict(**{**c.__dict__, "index": k}) for k, c in enumerate(out)]
@@ -542,7 +863,9 @@ def _scaled_overlap(net: TimingNetwork, scale: float, h: _Hit, cache: dict[float
         scaled = net.with_drift({r: e * scale for r, e in net.drift.items()})
         if shared:
             cache[scale] = scaled
-    return scaled.can_overlap(h.a, h.span_a, h.b, h.span_b, prefilter=shared) is not None
+    pa = h.pos_a if h.pos_a is not None else h.span_a
+    pb = h.pos_b if h.pos_b is not None else h.span_b
+    return scaled.can_overlap_at(h.a, pa, h.b, pb, prefilter=shared) is not None
 
 
 def _min_drift(net: TimingNetwork, h: _Hit, cache: dict[float, TimingNetwork]) -> float:
@@ -605,7 +928,7 @@ def _measure(
         span_second=span_s,
         segments_first=tuple(segs_a if a_first else segs_b),
         segments_second=tuple(segs_b if a_first else segs_a),
-        gap=gap,
+        gap=max(gap, 0.0),
         min_drift=scale * base,
         witness=closest.witness,
         t_start=t_start,
