@@ -704,7 +704,9 @@ def _pair_hits(
         pia, pib = int(ia[c]), int(ib[c])
         rows = np.arange(lo_i, hi_i)
         found: _Hit | None = None
-        for r in rows[gap[rows] < -1e-9]:
+        # Cells closer in planned time than a cell: below the cell model's resolution, decided
+        # inside the cells (closest first).
+        for r in rows[gap[rows] < CELL_TIME - 1e-9]:
             sa = _Side(a, la, int(xa[r]), tba)
             sb = _Side(b, lb, int(xb[r]), tbb)
             if not sa.moving and not sb.moving:
@@ -712,7 +714,7 @@ def _pair_hits(
             ta, tb = sa.times(), sb.times()
             t_lo = max(ta[0], tb[0])
             t_hi = min(ta[1], tb[1])
-            if geo.touch(a, b, t_lo, t_hi):
+            if t_hi > t_lo + 1e-9 and geo.touch(a, b, t_lo, t_hi):
                 continue  # they touch in the plan: geometry's ``collision``
             stats["near_misses"] += 1
             got = _near_miss(net, geo, sa, sb, stats)
@@ -721,7 +723,7 @@ def _pair_hits(
                 found = _Hit(a, b, pia, pib, sa.span(), sb.span(), ta_, tb_, w, pa, pb, near=True)
                 break
         if found is None:
-            apart = rows[gap[rows] >= -1e-9]
+            apart = rows[gap[rows] >= CELL_TIME - 1e-9]
             alive = np.ones(len(apart), dtype=np.bool_)
             fa, ja, jb = a_first[apart], xa[apart], xb[apart]
             while True:
