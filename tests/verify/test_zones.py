@@ -52,14 +52,42 @@ def test_zones_and_stn_agree(net: TimingNetwork) -> None:
                 for lb in range(len(net.chains[b]) + 1):
                     stn = net.can_overlap(a, _span(net, a, la), b, _span(net, b, lb)) is not None
                     assert stn == z.can_overlap(a, la, b, lb), (a, la, b, lb, _show(net))
-    for b, (lo, hi) in z.release.items():
-        assert lo == pytest.approx(net.earliest.release[b])
-        assert hi == pytest.approx(net.latest.release[b])
+    for bar, (lo, hi) in z.release.items():
+        assert lo == pytest.approx(net.earliest.release[bar])
+        assert hi == pytest.approx(net.latest.release[bar])
     for r, (lo, hi) in z.finish.items():
         assert lo == pytest.approx(float(net.earliest.boundary[r][-1]))
         assert hi == pytest.approx(float(net.latest.boundary[r][-1]))
-    for (b, r), w in z.max_wait.items():
-        assert w == pytest.approx(net.max_wait(b, r), abs=1e-9)
+    for (bar, r), w in z.max_wait.items():
+        assert w == pytest.approx(net.max_wait(bar, r), abs=1e-9)
+
+
+def _split_step(net: TimingNetwork, robot: str, k: int, f: float) -> TimingNetwork:
+    """``net`` with step ``k`` of ``robot`` cut at fraction ``f`` into two independent steps."""
+    chains = {r: list(c) for r, c in net.chains.items()}
+    st = chains[robot][k]
+    chains[robot][k : k + 1] = [Step(st.nominal * f, st.drifts), Step(st.nominal * (1 - f), st.drifts)]
+    return TimingNetwork(chains, net.participants, net.drift)
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(networks(), st.data())
+def test_positions_inside_a_step_are_split_steps(net: TimingNetwork, data: st.DataObject) -> None:
+    """A query at a position inside a step is the query on the network with that step cut there."""
+    a, b = net.robots[0], net.robots[1]
+    timed = [k for k, s in enumerate(net.chains[a]) if not s.is_barrier and s.nominal > 0]
+    if not timed:
+        return
+    k = data.draw(st.sampled_from(timed))
+    f = data.draw(st.sampled_from([0.25, 0.5, 0.75]))
+    split = _split_step(net, a, k, f)
+    end_a = data.draw(st.sampled_from([k + 1, len(net.chains[a])]))
+    for lb in range(len(net.chains[b]) + 1):
+        span_b = _span(net, b, lb)
+        for pos_a, cut in (((k + f, float(end_a)), (k + 1, end_a + 1)), ((float(k), k + f), (k, k + 1))):
+            got = net.can_overlap_at(a, pos_a, b, span_b) is not None
+            want = split.can_overlap(a, cut, b, span_b) is not None
+            assert got == want, (pos_a, span_b, _show(net))
 
 
 def test_guard_extrapolation_keeps_reachability() -> None:
