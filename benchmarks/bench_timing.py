@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from ccr.compile import compile_source
 from ccr.verify.stn import Step, TimingNetwork
@@ -75,7 +76,7 @@ def main() -> None:
     args = ap.parse_args()
     robots = (2, 4) if args.quick else (2, 4, 8, 16)
     sizes = (50,) if args.quick else (50, 200)
-    print("robots  instr  compile_s  timing_s  pieces  candidates  queries  drift_collisions")
+    print("robots  instr  compile_s  timing_s  pieces  candidates  queries  near  drift_collisions")
     for n in robots:
         for m in sizes:
             t0 = time.perf_counter()
@@ -86,8 +87,24 @@ def main() -> None:
             s = rep.stats
             print(
                 f"{n:6d} {m:6d} {t1 - t0:10.2f} {t2 - t1:9.2f} {int(s['pieces']):7d} "
-                f"{int(s['candidates']):11d} {int(s['queries']):8d} {len(rep.conflicts):17d}"
+                f"{int(s['candidates']):11d} {int(s['queries']):8d} {int(s['near_misses']):5d} "
+                f"{len(rep.conflicts):17d}"
             )
+    print()
+    # A realistic show: bench_compile.py's generated 8 x 200 (robots in their own lanes).
+    from bench_compile import generate_show
+
+    src, _ = generate_show(8, 200, seed=1)
+    res = compile_source(src, "generated_8x200.py")
+    t1 = time.perf_counter()
+    rep = analyze_timing(res.plan, res.timeline, drift=0.05)
+    t2 = time.perf_counter()
+    s = rep.stats
+    print(
+        f"generated 8x200 (bench_compile): timing_s {t2 - t1:.2f}, pieces {int(s['pieces'])}, "
+        f"candidates {int(s['candidates'])}, queries {int(s['queries'])}, "
+        f"near misses {int(s['near_misses'])}, drift collisions {len(rep.conflicts)}"
+    )
     print()
     print("zone checker: robots  steps  states  seconds  states/s")
     for n, k in ((2, 6), (2, 12), (3, 4), (3, 6), (4, 3), (4, 4)):
