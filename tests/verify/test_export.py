@@ -68,7 +68,7 @@ def test_uppaal_structure(cross_sync: CompileResult, tmp_path: Path) -> None:
         assert "clock x;" in (t.findtext("declaration") or "")
         committed = [loc for loc in t.findall("location") if loc.find("committed") is not None]
         assert len(committed) == 2  # entry (arr++) and the decision of the barrier
-        syncs = [lab.text for lab in t.iter("label") if lab.get("kind") == "synchronisation"]
+        syncs = [lab.text or "" for lab in t.iter("label") if lab.get("kind") == "synchronisation"]
         assert sorted(syncs) == ["go_0!", "go_0?"]
         for lab in t.iter("label"):
             if lab.get("kind") == "invariant":
