@@ -46,7 +46,7 @@ def compile_script(
     """
     timeline = lower(script)
     motions = optimize(timeline, cache=cache, progress=progress)
-    diagnostics: list[Diagnostic] = [d for d in script.warnings if isinstance(d, Diagnostic)]
+    diagnostics: list[Diagnostic] = list(script.warnings)
     diagnostics.extend(motions.diagnostics)
     errors = [d for d in diagnostics if d.severity == "error"]
     if errors:

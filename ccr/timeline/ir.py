@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from ccr.diagnostics import SrcLoc
+from ccr.diagnostics import Diagnostic, SrcLoc
 
 Gear = Literal[1, -1]
 PathMode = Literal["forward", "backward", "smart"]
@@ -342,7 +342,7 @@ class Script:
     scene: Scene
     robots: tuple[RobotDecl, ...]
     events: tuple[Instruction | Sync, ...]
-    warnings: tuple[object, ...] = ()  # Diagnostic values (typed loosely to avoid a cycle)
+    warnings: tuple[Diagnostic, ...] = ()
 
     def robot(self, name: str) -> RobotDecl:
         """The declaration of robot ``name``."""

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import networkx as nx
 
+from ccr.diagnostics import Diagnostic
 from ccr.timeline.ir import Barrier, RobotDecl, Scene, Segment
 
 NodeKey = tuple[str, ...] | tuple[str, str, int] | tuple[str, int]
@@ -30,7 +31,7 @@ class Timeline:
     segments: dict[str, tuple[Segment, ...]]
     barriers: tuple[Barrier, ...]
     graph: nx.DiGraph
-    warnings: tuple[object, ...] = ()
+    warnings: tuple[Diagnostic, ...] = ()
 
     def robot(self, name: str) -> RobotDecl:
         """The declaration of robot ``name``."""

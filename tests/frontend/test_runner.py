@@ -8,6 +8,7 @@ import pytest
 
 from ccr.diagnostics import CCRError, ScriptError
 from ccr.frontend import run_source
+from ccr.timeline.ir import Instruction
 
 HEADER = "from ccr import *\nscene(width=10, depth=5)\n"
 
@@ -140,6 +141,7 @@ def test_builtin_max_still_works() -> None:
     script = run_source(HEADER + 'n = robot("N", color(1,2,3))\ninitialPose(n, max(1, 2), 1, north)\nmaxSpeed(max)\nmove(n, 1)\n')
     assert script.robots[0].initial_pose.x == 2
     (instr,) = script.events
+    assert isinstance(instr, Instruction)
     assert instr.speed.max_speed == pytest.approx(script.robots[0].type.max_speed)
 
 

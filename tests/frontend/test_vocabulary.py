@@ -6,12 +6,12 @@ import pytest
 
 import ccr
 from ccr.frontend import run_source
-from ccr.timeline.ir import ArcSpec, Instruction, PoseSpec, StraightSpec, Sync, WaitSpec
+from ccr.timeline.ir import ArcSpec, Instruction, PoseSpec, Script, StraightSpec, Sync, WaitSpec
 
 HEADER = "from ccr import *\nscene(width=10, depth=5)\n"
 
 
-def record(body: str):
+def record(body: str) -> Script:
     return run_source(HEADER + body, "show.py")
 
 
@@ -38,6 +38,7 @@ def test_units_follow_the_scene() -> None:
     p = script.robots[0].initial_pose
     assert (p.x, p.y, p.heading) == (-2.5, 2.5, 180)
     (instr,) = script.events
+    assert isinstance(instr, Instruction)
     assert isinstance(instr.spec, StraightSpec) and instr.spec.distance == 1.0
 
 
@@ -74,7 +75,8 @@ def test_circle_variants() -> None:
             "circleRight(n, 1, 90)\ncircleLeft(n, 1, 90)\ncircleRightBacking(n, 1, 90)\ncircleLeftBacking(n, 1, 90)\n"
         )
     ]
-    assert [(s.side, s.gear) for s in specs] == [("right", 1), ("left", 1), ("right", -1), ("left", -1)]
+    assert all(isinstance(s, ArcSpec) for s in specs)
+    assert [(s.side, s.gear) for s in specs if isinstance(s, ArcSpec)] == [("right", 1), ("left", 1), ("right", -1), ("left", -1)]
 
 
 def test_speed_settings_apply_to_later_instructions() -> None:
@@ -93,9 +95,10 @@ def test_speed_settings_apply_to_later_instructions() -> None:
 def test_speed_beyond_the_robot_is_clamped_with_a_warning() -> None:
     script = record('n = robot("N", color(1,2,3))\ninitialPose(n, 0, 1, north)\nmaxSpeed(2)\nmove(n, 1)\n')
     (instr,) = script.events
+    assert isinstance(instr, Instruction)
     assert instr.speed.max_speed == pytest.approx(ccr.ev3.max_speed)
     (warning,) = script.warnings
-    assert warning.code == "limit" and warning.src[0].line == 5  # type: ignore[attr-defined]
+    assert warning.code == "limit" and warning.src[0].line == 5
 
 
 def test_synchronize_all_and_some() -> None:
@@ -127,4 +130,5 @@ def test_robot_with_a_type() -> None:
     )
     assert script.robots[0].type.simulated_only
     assert script.robots[1].type.track_width == 0.13
-    assert isinstance(script.events[0].spec, WaitSpec)  # type: ignore[union-attr]
+    first = script.events[0]
+    assert isinstance(first, Instruction) and isinstance(first.spec, WaitSpec)
