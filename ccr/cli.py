@@ -138,6 +138,7 @@ def _compile(args: argparse.Namespace) -> int:
     plan = result.plan
     diagnostics: list[Diagnostic] = list(plan.diagnostics)
     summary = ""
+    summary_data: dict[str, object] = {}
     exit_code = EXIT_OK
     if args.verify:
         from ccr.verify import verify
@@ -151,12 +152,16 @@ def _compile(args: argparse.Namespace) -> int:
         )
         diagnostics.extend(verdict.diagnostics)
         summary = verdict.summary
+        summary_data = verdict.summary_data
         if any(d.severity == "error" for d in verdict.diagnostics):
             exit_code = EXIT_VERIFY_FAILED
     write_atomic(out_dir / "plan.json", plan.dumps())
     _print_diagnostics(diagnostics)
     if report:
-        write_atomic(report, report_json(diagnostics, duration=plan.duration))
+        extra: dict[str, object] = {"duration": plan.duration}
+        if summary_data:
+            extra["summary"] = summary_data
+        write_atomic(report, report_json(diagnostics, **extra))
     if not args.quiet:
         segs = sum(len(rp.segments) for rp in plan.robots)
         print(

@@ -12,9 +12,10 @@ Heavy dependencies are imported inside :func:`verify`, so importing this package
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ccr.diagnostics import Diagnostic
 
@@ -28,6 +29,9 @@ class Verdict:
 
     diagnostics: tuple[Diagnostic, ...]
     summary: str
+    #: The summary as data, for ``--report``: counts, show time (planned and under drift) and
+    #: per barrier the release and each robot's wait.
+    summary_data: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -45,7 +49,7 @@ def verify(
     """Check a compiled show; optionally export the timing model for outside model checkers."""
     from ccr.verify.geometry import check_geometry
     from ccr.verify.limits import check_limits
-    from ccr.verify.summary import format_summary
+    from ccr.verify.summary import barrier_waits, format_summary
     from ccr.verify.timing import analyze_timing
 
     plan = result.plan
@@ -60,8 +64,25 @@ def verify(
     timing_lines = timing.summary_lines()
     # The first line bounds the whole show; the rest are per barrier and read as its details.
     timing_lines = timing_lines[:1] + ["  " + line for line in timing_lines[1:]]
-    summary = format_summary(plan, list(plan.diagnostics) + found, timing_lines)
-    return Verdict(tuple(found), summary)
+    everything = list(plan.diagnostics) + found
+    summary = format_summary(plan, everything, timing_lines)
+    net = timing.network
+    data: dict[str, Any] = {
+        "counts": {sev: Counter(d.severity for d in everything).get(sev, 0) for sev in ("error", "warning")},
+        "duration": plan.duration,
+        "duration_under_drift": [net.earliest.finish, net.latest.finish],
+        "drift": drift,
+        "barriers": [
+            {
+                "src": bw.src.to_json() if bw.src else None,
+                "release": bw.release,
+                "waited_for": list(bw.last),
+                "waits": {name: wait for name, _, wait in bw.waits},
+            }
+            for bw in barrier_waits(plan)
+        ],
+    }
+    return Verdict(tuple(found), summary, data)
 
 
 def _export(
