@@ -51,11 +51,14 @@ _GL_X = (_GL_X + 1.0) / 2.0
 _GL_W = _GL_W / 2.0
 #: The NLP sees bounds shrunk by this factor so that solver tolerances never overshoot them.
 _MARGIN = 1e-7
-#: Warm-start candidate words tried before giving up (shortest first).
+#: Candidate words tried once one has fitted (shortest first), and while none has.
 _MAX_CANDIDATES = 4
+_MAX_FAILING = 16
 #: A fit is accepted only if its emitted pieces end this close to the target (m, rad).
 _ACCEPT_POS = 1e-4
 _ACCEPT_YAW = math.radians(0.01)
+#: A gear phase shorter than this (m) is a cusp without travel (see :func:`drop_empty_phases`).
+EMPTY_PHASE = 1e-5
 
 
 @dataclass(frozen=True, slots=True)
@@ -296,20 +299,59 @@ def _end_in_start_frame(pieces: tuple[PathPiece, ...]) -> tuple[float, float, fl
 
 
 def candidate_words(rel: tuple[float, float, float], mode: str, radius: float) -> list[Word]:
-    """Warm-start candidates for a move, shortest first."""
+    """Warm-start candidates for a move, shortest first.
+
+    A smart move also gets the one-gear Dubins words (forward and backward): the Reeds-Shepp
+    list often offers the same degenerate word several times (an S-bend ``L+ S+ R+`` with a
+    zero line, dressed up with zero-length cusps), which no clothoid version can follow, while a
+    slightly longer one-gear word can.
+    """
     if mode == "smart":
-        words = reeds_shepp_words(rel, radius)
+        words = reeds_shepp_words(rel, radius) + dubins_words(rel, radius, 1)
+        words += dubins_words(rel, radius, -1)
+        words.sort(key=lambda w: w.length)
     else:
         words = dubins_words(rel, radius, 1 if mode == "forward" else -1)
-    return words[:_MAX_CANDIDATES]
+    return words
+
+
+#: Structures (keep inner zero-length parts, flexible transitions) tried per word, in order.
+_STRUCTURES = ((True, False), (False, False), (True, True))
+#: Warm starts (borrow, straight) tried per structure, in order (see :func:`_fit_structure`).
+_WARM_STARTS = ((True, False), (False, False), (False, True))
+#: A fit within this factor of its word's length is good enough to stop searching.
+_GOOD = 1.02
+
+
+def _pattern_key(
+    intervals: list[_Interval], guess: list[tuple[float, float, float]]
+) -> tuple[object, ...]:
+    """Identity of a structure and its warm start, to skip duplicate candidates."""
+    return tuple(
+        (iv.gear, iv.phase, iv.transition, round(g[0], 9), round(g[2], 9))
+        for iv, g in zip(intervals, guess, strict=True)
+    )
 
 
 def fit_word(
-    rel: tuple[float, float, float], word: Word, k_max: float, s_max: float
+    rel: tuple[float, float, float],
+    word: Word,
+    k_max: float,
+    s_max: float,
+    tried: set[tuple[object, ...]] | None = None,
 ) -> tuple[PathPiece, ...] | None:
-    """Fit one warm-start word; ``None`` if IPOPT fails or the result misses the target."""
+    """Fit one warm-start word; ``None`` if IPOPT fails or every result misses the target.
+
+    The structures and warm starts are tried in turn.  The first result within
+    :data:`_GOOD` of the word's length is returned at once (the common case: one NLP); a
+    poorer one is kept while the others are tried, because IPOPT sometimes lands in a local
+    optimum that winds round a full extra loop each way, which another warm start avoids.
+    ``tried`` collects structures already fitted (by other candidate words) and skips them.
+    """
     yaw_end = integrate_parts(word.parts)[2]
-    for keep, flexible in ((True, False), (False, False), (True, True)):
+    best: tuple[PathPiece, ...] | None = None
+    best_len = math.inf
+    for keep, flexible in _STRUCTURES:
         intervals, guess = _structure(word, keep, flexible)
         if not intervals:
             return None
@@ -322,10 +364,18 @@ def fit_word(
                 if g[0] > 0.0
             )
             return whole or (PathPiece(1, 0.0, 0.0, 0.0),)
-        pieces = _fit_structure(rel, yaw_end, intervals, guess, k_max, s_max)
-        if pieces is not None:
-            return pieces
-    return None
+        if tried is not None:
+            key = (_pattern_key(intervals, guess), round(yaw_end, 9))
+            if key in tried:
+                continue
+            tried.add(key)
+        for pieces in _fit_structure(rel, yaw_end, intervals, guess, k_max, s_max):
+            length = float(sum(p.length for p in pieces))
+            if length < best_len:
+                best, best_len = pieces, length
+            if best_len <= word.length * _GOOD:
+                return best
+    return best
 
 
 def _fit_structure(
@@ -335,22 +385,63 @@ def _fit_structure(
     guess: list[tuple[float, float, float]],
     k_max: float,
     s_max: float,
-) -> tuple[PathPiece, ...] | None:
+) -> Iterator[tuple[PathPiece, ...]]:
+    """Accepted fits of one structure, one per warm start that converges (lazily)."""
     solver = _solver(intervals)
     # Warm starts tried in turn: corners smoothed symmetrically; the word's parts kept whole;
     # and the latter with the phases starting straight (IPOPT stalls now and then on a start
     # where many bounds are active at once).
-    for borrow, straight in ((True, False), (False, False), (False, True)):
+    for borrow, straight in _WARM_STARTS:
         lengths, sigmas, kappas = _warm(intervals, guess, s_max, borrow)
         warm = (lengths, sigmas, [0.0] * len(kappas) if straight else kappas)
         sol = solver.solve((rel[0], rel[1], yaw_end), warm, k_max)
         if sol is None:
             continue
         pieces = _pieces(intervals, sol, k_max)
-        ex, ey, eyaw = _end_in_start_frame(pieces)
-        if math.hypot(ex - rel[0], ey - rel[1]) <= _ACCEPT_POS and abs(eyaw - yaw_end) <= _ACCEPT_YAW:
-            return pieces
-    return None
+        # Prefer the path without empty phases; keep them only if dropping them misses the end.
+        for cand in dict.fromkeys((drop_empty_phases(pieces), pieces)):
+            ex, ey, eyaw = _end_in_start_frame(cand)
+            if (
+                math.hypot(ex - rel[0], ey - rel[1]) <= _ACCEPT_POS
+                and abs(eyaw - yaw_end) <= _ACCEPT_YAW
+            ):
+                yield cand
+                break
+
+
+def drop_empty_phases(pieces: tuple[PathPiece, ...]) -> tuple[PathPiece, ...]:
+    """``pieces`` without gear phases shorter than :data:`EMPTY_PHASE` that stop for nothing.
+
+    The fit leaves such phases where a cusp of the warm start has lost its travel (a few
+    picometres backwards): the profile would stop the robot twice for it.  A phase at either end
+    of the path always goes (the curvature is free where the robot starts and ends anyway); an
+    inner one only if the curvature is continuous across it, because otherwise it is the stop
+    that licenses a curvature jump.  The caller re-checks the end pose.
+    """
+    phases: list[list[PathPiece]] = []
+    for p in pieces:
+        if p.length <= 0.0:
+            continue
+        if phases and phases[-1][-1].gear == p.gear:
+            phases[-1].append(p)
+        else:
+            phases.append([p])
+    changed = True
+    while changed and len(phases) > 1:
+        changed = False
+        for i, ph in enumerate(phases):
+            if sum(p.length for p in ph) >= EMPTY_PHASE:
+                continue
+            if i in (0, len(phases) - 1):
+                del phases[i]
+            elif abs(phases[i - 1][-1].k_end - phases[i + 1][0].k_start) <= 1e-9:
+                phases[i - 1 : i + 2] = [phases[i - 1] + phases[i + 1]]
+            else:
+                continue
+            changed = True
+            break
+    out = tuple(p for ph in phases for p in ph)
+    return out or (PathPiece(1, 0.0, 0.0, 0.0),)
 
 
 def fit_continuous(
@@ -360,19 +451,27 @@ def fit_continuous(
 
     ``rel`` is the target in the start frame (ahead m, left m, yaw rad counter-clockwise).
     Candidates are tried shortest first; once one fits, only candidates whose Dubins /
-    Reeds-Shepp length could still beat it are tried.
+    Reeds-Shepp length could still beat it are tried, at most :data:`_MAX_CANDIDATES` of them;
+    while none has fitted, up to :data:`_MAX_FAILING` candidates are tried.
     """
     best: tuple[PathPiece, ...] | None = None
     best_len = math.inf
+    tried: set[tuple[object, ...]] = set()
+    attempts = 0
     for word in candidate_words(rel, mode, 1.0 / k_max):
         if word.length >= best_len:
             break
-        pieces = fit_word(rel, word, k_max, s_max)
+        if attempts >= (_MAX_CANDIDATES if best is not None else _MAX_FAILING):
+            break
+        n_before = len(tried)
+        pieces = fit_word(rel, word, k_max, s_max, tried)
+        # A word whose structures were all fitted already (a duplicate) does not count.
+        attempts += len(tried) > n_before or pieces is not None
         if pieces is not None:
             length = float(sum(p.length for p in pieces))
             if length < best_len:
                 best, best_len = pieces, length
             # The first success is almost always the best: stop unless it is clearly poor.
-            if length <= word.length * 1.02:
+            if length <= word.length * _GOOD:
                 break
     return best

@@ -14,6 +14,7 @@ from ccr.optimize.paths import curvature_limits, fit_path, sigma_max, warm_start
 from ccr.timeline.ir import ArcSpec, Pose, Segment, StraightSpec
 from ccr.timeline.robot_types import EV3, HUMAN
 from tests.optimize._pathcheck import SPEED, assert_feasible, end_errors, move_to
+from tests.optimize._stress import stress_moves
 
 K_MAX, S_MAX = curvature_limits(EV3)
 R = EV3.min_turn_radius
@@ -168,11 +169,7 @@ def test_fitted_paths_are_feasible_exact_and_not_shorter_than_optimal(
     assert not [d for d in diags if d.severity == "error"]
     pos, dh = end_errors(path, target)
     assert pos <= 1e-3 and dh <= 0.1
-    if any("failed" in d.message for d in diags):
-        # Known gap (docs/paths.md): a few very short moves (S-bends of centimetres) defeat the
-        # fit and fall back to the Dubins / Reeds-Shepp path, with a warning.
-        assert start.distance_to(target) < 0.25
-        return
+    assert not any("failed" in d.message for d in diags)  # no fallback path
     assert_feasible(path, K_MAX, S_MAX)
     if path.length > 0.0:  # a move closer than STAND_STILL stands still
         assert path.length >= warm_start(seg, EV3).length - 1e-6
@@ -210,3 +207,48 @@ def test_cache_survives_garbage(tmp_path: object) -> None:
     path, _ = fit_path(seg, EV3, cache)
     assert cache.misses == 2
     assert np.isfinite(path.length)
+
+
+def _check_stress(full: bool, mode: str) -> None:
+    """Every stress move fits without fallback: feasible, curvature continuous, exact end."""
+    failures = []
+    for category, start, target in stress_moves(full):
+        path, diags = fit_path(move_to(start, target, mode), EV3)
+        pos, dh = end_errors(path, target)
+        try:
+            assert not any("failed" in d.message for d in diags), "fallback"
+            assert pos <= 1e-3 and dh <= 0.1, f"end off by {pos} m, {dh} deg"
+            assert_feasible(path, K_MAX, S_MAX)
+            # No stop without travel at either end (an inner one may license a curvature jump).
+            phases = path.phases()
+            if len(phases) > 1:
+                assert phases[0][1] - phases[0][0] >= 1e-5, "empty first phase"
+                assert phases[-1][1] - phases[-1][0] >= 1e-5, "empty last phase"
+        except AssertionError as exc:
+            failures.append((category, start, target, str(exc)))
+    assert failures == []
+
+
+@pytest.mark.parametrize("mode", ["forward", "backward", "smart"])
+def test_stress_moves_fit_without_fallback(mode: str) -> None:
+    _check_stress(False, mode)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["forward", "backward", "smart"])
+def test_full_stress_set_fits_without_fallback(mode: str) -> None:
+    _check_stress(True, mode)
+
+
+def test_empty_phases_are_dropped_only_where_harmless() -> None:
+    from ccr.optimize.cc_fit import drop_empty_phases
+    from ccr.optimize.path import PathPiece as P
+
+    # A trailing cusp without travel goes.
+    assert drop_empty_phases((P(1, 0.5, 0.0, 0.0), P(-1, 1e-11, 0.0, 0.0))) == (P(1, 0.5, 0.0, 0.0),)
+    # An inner one goes if the curvature is continuous across it ...
+    kept = drop_empty_phases((P(1, 0.5, 0.0, 1.0), P(-1, 1e-11, 2.0, 2.0), P(1, 0.5, 1.0, 1.0)))
+    assert [p.gear for p in kept] == [1, 1]
+    # ... and stays if it is the stop that licenses a curvature jump.
+    jump = (P(1, 0.5, 0.0, 1.0), P(-1, 1e-11, 2.0, 2.0), P(1, 0.5, -1.0, -1.0))
+    assert drop_empty_phases(jump) == jump
