@@ -25,6 +25,7 @@ from ccr.timeline.ir import (
     ArcSpec,
     Barrier,
     Color,
+    Gear,
     ForbiddenArea,
     Pose,
     RobotDecl,
@@ -111,7 +112,7 @@ def robot(
         else:
             if kind == "move":
                 dist, speed = float(mv[1]), float(mv[2])  # type: ignore[arg-type]
-                gear = 1 if dist >= 0 else -1
+                gear: Gear = 1 if dist >= 0 else -1
                 piece = PathPiece(gear, abs(dist), 0.0, 0.0)
                 spec: StraightSpec | ArcSpec = StraightSpec(abs(dist), gear)
             else:
