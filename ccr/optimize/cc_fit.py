@@ -59,6 +59,12 @@ _ACCEPT_POS = 1e-4
 _ACCEPT_YAW = math.radians(0.01)
 #: A gear phase shorter than this (m) is a cusp without travel (see :func:`drop_empty_phases`).
 EMPTY_PHASE = 1e-5
+#: Moves shorter than this many turning radii may get a clothoid-only S-bend (:func:`fit_sbend`)
+#: when the word fits fail, loop (longer than ``_SBEND_POOR`` x the optimum) or stop on the spot.
+_SBEND_REACH = 2.0
+_SBEND_POOR = 1.5
+#: How much longer an S-bend may be than a path that stops to change curvature on the spot.
+_SBEND_STOP_WORTH = 1.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -458,7 +464,9 @@ def fit_continuous(
     best_len = math.inf
     tried: set[tuple[object, ...]] = set()
     attempts = 0
-    for word in candidate_words(rel, mode, 1.0 / k_max):
+    words = candidate_words(rel, mode, 1.0 / k_max)
+    lower = words[0].length if words else 0.0  # the Dubins / Reeds-Shepp optimum
+    for word in words:
         if word.length >= best_len:
             break
         if attempts >= (_MAX_CANDIDATES if best is not None else _MAX_FAILING):
@@ -474,4 +482,77 @@ def fit_continuous(
             # The first success is almost always the best: stop unless it is clearly poor.
             if length <= word.length * _GOOD:
                 break
+    if math.hypot(rel[0], rel[1]) < _SBEND_REACH / k_max and (
+        best is None or best_len > _SBEND_POOR * lower or _has_inner_stop(best)
+    ):
+        best = _prefer_sbend(rel, mode, k_max, s_max, best, best_len)
     return best
+
+
+def _has_inner_stop(pieces: tuple[PathPiece, ...]) -> bool:
+    """Whether a gear phase other than the first and last has no travel (a stop for a jump)."""
+    phases = Path(Pose(0.0, 0.0, 0.0), pieces).phases()
+    return any(e - s < EMPTY_PHASE for s, e, _ in phases[1:-1])
+
+
+def _prefer_sbend(
+    rel: tuple[float, float, float],
+    mode: str,
+    k_max: float,
+    s_max: float,
+    best: tuple[PathPiece, ...] | None,
+    best_len: float,
+) -> tuple[PathPiece, ...] | None:
+    """``best`` or a clothoid-only S-bend (:func:`fit_sbend`) if that is better for the robot.
+
+    The S-bend wins if it is shorter, or, when ``best`` stops without travel to change its
+    curvature on the spot, if it is at most :data:`_SBEND_STOP_WORTH` times as long: a stop
+    costs a full brake and restart, more than a few extra centimetres of driving.
+    """
+    gears: tuple[Gear, ...] = (1, -1) if mode == "smart" else ((1,) if mode == "forward" else (-1,))
+    limit = best_len * (_SBEND_STOP_WORTH if best is not None and _has_inner_stop(best) else 1.0)
+    for gear in gears:
+        pieces = fit_sbend(rel, gear, k_max, s_max)
+        if pieces is not None:
+            length = float(sum(p.length for p in pieces))
+            if length < limit:
+                best, limit = pieces, length
+    return best
+
+
+def fit_sbend(
+    rel: tuple[float, float, float], gear: Gear, k_max: float, s_max: float
+) -> tuple[PathPiece, ...] | None:
+    """A short move as one gear phase of clothoids (with arcs where the curvature saturates).
+
+    Dubins and Reeds-Shepp words for a nudge of a few centimetres (an S-bend with a small
+    heading change) are full-curvature arcs whose clothoid versions do not exist at that
+    scale: the fit then finds only a loop, or a stop to change curvature on the spot.  The
+    continuous-curvature answer is a gentle wiggle: curvature ramps ``+-sigma_max`` alternating,
+    free at the start, through ``ramp, arc, counter-ramp, arc, ramp``.  Both sign patterns
+    are tried from warm starts that spread the distance over the ramps.
+    """
+    dist = math.hypot(rel[0], rel[1])
+    intervals = [_Interval(gear, 0, j % 2 == 0) for j in range(5)]
+    rate = s_max * (1.0 - _MARGIN)
+    solver = _solver(intervals)
+    found: tuple[PathPiece, ...] | None = None
+    found_len = math.inf
+    for sign in (1.0, -1.0):
+        sig = [sign * rate, 0.0, -sign * rate, 0.0, sign * rate]
+        # IPOPT's basin depends mostly on the start curvature: a few spread over the range.
+        for k0 in (-0.5 * k_max, 0.0, 0.5 * k_max):
+            lengths = [dist / 4.0, 1e-3, dist / 2.0, 1e-3, dist / 4.0]
+            sol = solver.solve((rel[0], rel[1], rel[2]), (lengths, sig, [k0]), k_max)
+            if sol is None:
+                continue
+            pieces = _pieces(intervals, sol, k_max)
+            ex, ey, eyaw = _end_in_start_frame(pieces)
+            length = float(sum(p.length for p in pieces))
+            if (
+                math.hypot(ex - rel[0], ey - rel[1]) <= _ACCEPT_POS
+                and abs(eyaw - rel[2]) <= _ACCEPT_YAW
+                and length < found_len
+            ):
+                found, found_len = pieces, length
+    return found
