@@ -65,9 +65,9 @@ def stress_moves(full: bool = True) -> list[tuple[str, Pose, Pose]]:
                     out.append(("tiny", s, _place(s, sign * d, 0.0, t)))
                     out.append(("tiny", s, _place(s, sign * d * 0.7, sign * d * 0.7, t)))
     # U-turns: the opposite heading, beside, ahead of or behind the start.
-    side = (0.0, 0.1, 0.25, 0.5, 1.0) if full else (0.0, 0.25)
+    beside = (0.0, 0.1, 0.25, 0.5, 1.0) if full else (0.0, 0.25)
     for s in starts:
-        for d in side:
+        for d in beside:
             for sgn in (1.0, -1.0):
                 for a in (0.0, 0.5, -0.5) if full else (0.0,):
                     out.append(("uturn", s, _place(s, a, sgn * d, 180.0)))
