@@ -328,3 +328,54 @@ def test_equals_joints_are_above_zero_and_continuous(items: list[tuple[Path, str
             assert profs[i].end_speed == 0.0
     for path, prof in zip(paths_, profs, strict=True):
         _check_limits(path, prof, EV3)
+
+
+def test_a_slow_joint_warns_and_suggests_a_move_to() -> None:
+    """A jump into the tightest circle caps the hand-over far below the requested speed."""
+    tight = _arc(EV3.min_turn_radius, 90.0)
+    _, notes = _chain_case(["==", "=="], [_line(2.0), tight])
+    assert [d.code for d in notes] == ["limit"]
+    assert "moveTo" in notes[0].message and "curvature jumps" in notes[0].message
+    # A jump the motor can follow at the requested speed says nothing (see the reference chain).
+    assert _chain_case(["==", "=="], [_line(2.0), _arc(1.0, 90.0)])[1] == []
+
+
+def _sharp_path() -> Path:
+    """A straight into the sharpest clothoid and circle the EV3 allows."""
+    k = EV3.max_curvature
+    return Path(
+        Pose(0, 0, 0),
+        (PathPiece(1, 1.0, 0.0, 0.0), PathPiece(1, k / sigma_max(EV3), 0.0, k), PathPiece(1, 0.5, k, k)),
+    )
+
+
+def test_each_stretch_accelerates_at_its_own_bound() -> None:
+    """The straight start uses the straight's acceleration, not the sharp clothoid's."""
+    speed = SpeedSettings(EV3.max_speed, EV3.max_acceleration, EV3.max_acceleration)
+    path = _sharp_path()
+    prof = profile_segment(_segment(None, speed), path, EV3).profile
+    _check_limits(path, prof, EV3)
+    on_straight = prof.s < 0.5
+    assert prof.a[on_straight].max() == pytest.approx(EV3.max_acceleration, rel=1e-6)
+
+
+def test_shaped_levels_are_clamped_where_they_are_driven() -> None:
+    """A string that rises once the robot has left a tight circle reaches the straight's top speed."""
+    k = 3.0
+    path = Path(
+        Pose(0, 0, 0),
+        (PathPiece(1, 1.0, k, k), PathPiece(1, k / sigma_max(EV3), k, 0.0), PathPiece(1, 4.0, 0.0, 0.0)),
+    )
+    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment("_++++!", sp), path, EV3)
+    _check_limits(path, res.profile, EV3)
+    assert res.profile.v.max() > wheel_speed_limit(EV3, k) * 1.1
+    assert [d.code for d in res.diagnostics] == ["limit"]  # level 3 and 4 are above any limit
+    # The intervals keep their kinds: the hold holds, the rises never fall.
+    for t0, t1, kind in res.intervals:
+        inside = (res.profile.t >= t0) & (res.profile.t <= t1)
+        vs = res.profile.v[inside]
+        if kind == "rise":
+            assert np.all(np.diff(vs) >= -V_TOL)
+        elif kind == "hold" and vs.size:
+            assert np.ptp(vs) <= V_TOL
