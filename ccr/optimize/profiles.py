@@ -60,6 +60,9 @@ _CELL_DK = 0.25
 _CELL_MIN = 0.005
 #: Share of the wheel acceleration that a curvature change may use (as in the path fit).
 SIGMA_SHARE = 0.5
+#: Relative room left below the speed a join could just reach, so Ruckig's own tolerances never
+#: find the join a hair too short (it then cruises for a few micrometres instead).
+_ROOM = 1e-6
 #: Bisection steps for the highest constant cap of a join that would otherwise cross the limit.
 _CAP_STEPS = 10
 #: Rounds of clamping a shaped move's levels to the limit where they are driven.
@@ -210,15 +213,26 @@ def _ruckig_pieces(
 
 def _sample_pieces(pieces: Sequence[tuple[float, float]], v0: float) -> tuple[FloatArray, FloatArray]:
     """(s, v) at every piece boundary and every millisecond between: for checks against limits."""
-    s_out = [0.0]
-    v_out = [v0]
-    s, v, a = 0.0, v0, 0.0
-    for d, j in pieces:
-        u = np.linspace(0.0, d, max(2, math.ceil(d / 0.001) + 1))[1:]
-        s_out.extend(s + v * u + a * u * u / 2.0 + j * u**3 / 6.0)
-        v_out.extend(v + a * u + j * u * u / 2.0)
-        s, v, a = s + v * d + a * d * d / 2.0 + j * d**3 / 6.0, v + a * d + j * d * d / 2.0, a + j * d
-    return np.array(s_out), np.array(v_out)
+    n = len(pieces)
+    tk = np.zeros(n + 1)
+    sk = np.zeros(n + 1)
+    vk = np.zeros(n + 1)
+    ak = np.zeros(n + 1)
+    jk = np.zeros(max(n, 1))
+    vk[0] = v0
+    for i, (d, j) in enumerate(pieces):
+        jk[i] = j
+        tk[i + 1] = tk[i] + d
+        sk[i + 1] = sk[i] + vk[i] * d + ak[i] * d * d / 2.0 + j * d**3 / 6.0
+        vk[i + 1] = vk[i] + ak[i] * d + j * d * d / 2.0
+        ak[i + 1] = ak[i] + j * d
+    t = np.union1d(np.arange(0.0, tk[-1], 0.001), tk)
+    idx = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, max(n - 1, 0))
+    u = t - tk[idx]
+    jt = jk[idx]
+    s = sk[idx] + vk[idx] * u + ak[idx] * u * u / 2.0 + jt * u**3 / 6.0
+    v = vk[idx] + ak[idx] * u + jt * u * u / 2.0
+    return s, v
 
 
 def _evaluate(pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
@@ -462,10 +476,13 @@ def _optimal_phase(
     last = len(anchors) - 1
     for idx in range(last - 1, 0, -1):
         (sa, va), (sb, vb) = anchors[idx], anchors[idx + 1]
-        dmax = min(d_end if idx == last - 1 else d_mid, local_acc(sa, sb, braking=True))
+        # The same bound the join will use (its fastest speed is at most top).
+        inner = (grid > sa + 1e-12) & (grid < sb - 1e-12)
+        top = max(float(np.min(lim_at[inner])) if inner.any() else min(va, vb), va, vb)
+        dmax = min(d_end if idx == last - 1 else d_mid, local_acc(sa, sb, top, braking=True))
         if va > vb:
             brake = float(_reachable_speed(vb, np.array([sb - sa]), dmax, jerk)[0])
-            anchors[idx] = (sa, min(va, max(vb, brake * (1.0 - 1e-9))))
+            anchors[idx] = (sa, min(va, max(vb, brake * (1.0 - _ROOM))))
 
     def crosses(trial: list[tuple[float, float]], va: float, sa: float, sb: float, margin: float) -> bool:
         """Whether the pieces (from sa at va) exceed the limit: at grid points and 1 ms samples."""
@@ -516,7 +533,7 @@ def _optimal_phase(
             # reachable (the next join then starts from it, which only makes it easier).
             reach = float(_reachable_speed(va, np.array([sb - sa]), amax, jerk)[0])
             if reach < vb:
-                vb = max(va, reach * (1.0 - 1e-9))
+                vb = max(va, reach * (1.0 - _ROOM))
                 anchors[idx + 1] = (sb, vb)
         # First try Ruckig with the ends' own speeds allowed throughout (usually the limit curve
         # is far above the transition) and check it against the limit.
