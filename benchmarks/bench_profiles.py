@@ -1,17 +1,17 @@
-"""Unshaped profile durations against the time-optimal duration under the same wheel limits.
+"""Unshaped profile durations against time-optimal references under the same wheel limits.
 
-    python benchmarks/bench_profiles.py --n 200 --seed 1
+    python benchmarks/bench_profiles.py --n 300 --seed 1
 
 Random forward paths of lines, arcs and clothoids (EV3 type, |k| <= k_max, |dk/ds| <= sigma_max,
 curvature continuous), each profiled by ``profile_segment`` at ``maxSpeed(max)``,
-``acceleration(max)``, ``deceleration(max)``.  The reference is TOPP-RA (``toppra`` 0.6.10) on the
-same path in wheel space, q(s) = (s_left, s_right), with |dq_i/dt| <= wheel rim speed limit and
-|d2q_i/dt2| <= wheel rim acceleration limit; TOPP-RA is time-optimal under velocity and
-acceleration constraints but knows no jerk limit, so it is a lower bound on any jerk-limited
-profile.  Two ratios are reported:
+``acceleration(max)``, ``deceleration(max)``, and compared with (see benchmarks/README.md):
 
-* ``ratio`` = CCR duration / TOPP-RA duration (the goal: <= 1.05);
-* ``ratio_nojerk`` = the same with CCR's jerk limit lifted to 200 m/s^3 (3 ms ramps), which isolates how well
+* TOPP-RA (``toppra`` 0.6.10) on the same path in wheel space, q(s) = (s_left, s_right), with
+  |dq_i/dt| <= wheel rim speed and |d2q_i/dt2| <= wheel rim acceleration: time-optimal without
+  a jerk limit, so not a fair optimum for a jerk-limited profile;
+* the jerk-limited optimum under exactly CCR's limits (:func:`jerk_optimum`, IPOPT);
+* a provable jerk-aware lower bound (:func:`jerk_bound`);
+* TOPP-RA again with CCR's jerk limit lifted to 200 m/s^3 (3 ms ramps), which isolates how well
   the speed-limit curve is followed from what the jerk limit costs.
 """
 
