@@ -92,7 +92,7 @@ def main() -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 cache = PathCache(tmp)
                 for a, b in pairs:
-                    seg = Segment("w", 0, "moveTo", None, a, b, PoseSpec(b, mode), speed)  # type: ignore[arg-type]
+                    seg = Segment("w", 0, "moveTo", None, a, b, PoseSpec(b, mode), speed)
                     t0 = time.perf_counter()
                     path, diags = fit_path(seg, EV3, cache)
                     times.append(time.perf_counter() - t0)
@@ -125,7 +125,7 @@ def _stress(speed: SpeedSettings, k_max: float, s_max: float) -> None:
         feas = fallbacks = empty = 0
         failed: dict[str, int] = {}
         for category, a, b in moves:
-            seg = Segment("w", 0, "moveTo", None, a, b, PoseSpec(b, mode), speed)  # type: ignore[arg-type]
+            seg = Segment("w", 0, "moveTo", None, a, b, PoseSpec(b, mode), speed)
             t0 = time.perf_counter()
             path, diags = fit_path(seg, EV3)
             times.append(time.perf_counter() - t0)

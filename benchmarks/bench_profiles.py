@@ -220,7 +220,7 @@ def jerk_bound(
                 fwd = _fits_ahead(grid, u, ahead, grid, w, a_lo, a_hi, amax, jerk, frac, vtop)
                 # Before s, in reversed time, the acceleration is -a: mirror path and interval.
                 bwd = _fits_ahead(grid, u[::-1].copy(), behind, length - grid, w, -a_hi, -a_lo, amax, jerk, frac, vtop)
-                ok |= fwd & bwd
+                ok |= np.logical_and(fwd, bwd)
             lo = np.where(ok, w, lo)
             hi = np.where(ok, hi, w)
         u = np.minimum(u, hi)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
@@ -91,7 +92,7 @@ def paths(draw: st.DrawFn, rtype: RobotType = EV3, cusps: bool = True, jumps: bo
                 length = max(abs(k1 - k) / s_max, draw(st.floats(0.02, 1.5)))
                 pieces.append(PathPiece(gear, length, k, k1))  # type: ignore[arg-type]
                 k = k1
-        gear = -gear  # type: ignore[assignment]
+        gear = -gear
     return Path(Pose(0, 0, 0), tuple(pieces))
 
 
@@ -269,7 +270,7 @@ def test_short_moves_scale_the_string_down() -> None:
     _check_limits(_line(0.1), res.profile, EV3)
 
 
-def _chain_case(controls_: list[str | None], paths_: list[Path | None], stops: list[bool] | None = None):  # type: ignore[no-untyped-def]
+def _chain_case(controls_: list[str | None], paths_: Sequence[Path | None], stops: list[bool] | None = None):  # type: ignore[no-untyped-def]
     sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
     segs = [
         _wait(i, 1.0) if p is None else _segment(c, sp, i)
