@@ -211,32 +211,11 @@ def _ruckig_pieces(
     return pieces
 
 
-def _sample_pieces(pieces: Sequence[tuple[float, float]], v0: float) -> tuple[FloatArray, FloatArray]:
-    """(s, v) at every piece boundary and every millisecond between: for checks against limits."""
-    n = len(pieces)
-    tk = np.zeros(n + 1)
-    sk = np.zeros(n + 1)
-    vk = np.zeros(n + 1)
-    ak = np.zeros(n + 1)
-    jk = np.zeros(max(n, 1))
-    vk[0] = v0
-    for i, (d, j) in enumerate(pieces):
-        jk[i] = j
-        tk[i + 1] = tk[i] + d
-        sk[i + 1] = sk[i] + vk[i] * d + ak[i] * d * d / 2.0 + j * d**3 / 6.0
-        vk[i + 1] = vk[i] + ak[i] * d + j * d * d / 2.0
-        ak[i + 1] = ak[i] + j * d
-    t = np.union1d(np.arange(0.0, tk[-1], 0.001), tk)
-    idx = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, max(n - 1, 0))
-    u = t - tk[idx]
-    jt = jk[idx]
-    s = sk[idx] + vk[idx] * u + ak[idx] * u * u / 2.0 + jt * u**3 / 6.0
-    v = vk[idx] + ak[idx] * u + jt * u * u / 2.0
-    return s, v
-
-
-def _evaluate(pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
-    """Sample the pieces (starting at s=0, v=v0, a=0) uniformly at about PROFILE_STEP."""
+def _knots(
+    pieces: Sequence[tuple[float, float]], v0: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Times, progress, speed, acceleration and jerk at the start of every constant-jerk piece
+    (starting at s=0, v=v0, a=0); one more knot than pieces closes the last one."""
     n = len(pieces)
     tk = np.zeros(n + 1)
     sk = np.zeros(n + 1)
@@ -253,15 +232,41 @@ def _evaluate(pieces: Sequence[tuple[float, float]], v0: float, length: float) -
         if abs(ak[i + 1]) < 1e-12:
             # Pieces are built to return to zero acceleration; drop the rounding residue.
             ak[i + 1] = 0.0
-    duration = float(tk[-1])
-    count = max(2, math.ceil(duration / PROFILE_STEP - 1e-9) + 1)
-    t = np.linspace(0.0, duration, count)
+    return tk, sk, vk, ak, jk
+
+
+def _at_times(
+    knots: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray], t: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(s, v, a) at times ``t`` from the knots of constant-jerk pieces."""
+    tk, sk, vk, ak, jk = knots
+    n = tk.size - 1
     idx = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, max(n - 1, 0))
     u = t - tk[idx]
     jt = jk[idx]
     s = sk[idx] + vk[idx] * u + ak[idx] * u * u / 2.0 + jt * u**3 / 6.0
     v = vk[idx] + ak[idx] * u + jt * u * u / 2.0
     a = ak[idx] + jt * u
+    return s, v, a
+
+
+def _sample_pieces(pieces: Sequence[tuple[float, float]], v0: float) -> tuple[FloatArray, FloatArray]:
+    """(s, v) at every piece boundary and every millisecond between: for checks against limits."""
+    knots = _knots(pieces, v0)
+    tk = knots[0]
+    t = np.union1d(np.arange(0.0, tk[-1], 0.001), tk)
+    s, v, _ = _at_times(knots, t)
+    return s, v
+
+
+def _evaluate(pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
+    """Sample the pieces (starting at s=0, v=v0, a=0) uniformly at about PROFILE_STEP."""
+    knots = _knots(pieces, v0)
+    tk, vk = knots[0], knots[2]
+    duration = float(tk[-1])
+    count = max(2, math.ceil(duration / PROFILE_STEP - 1e-9) + 1)
+    t = np.linspace(0.0, duration, count)
+    s, v, a = _at_times(knots, t)
     s = np.minimum(np.maximum.accumulate(np.maximum(s, 0.0)), length)
     s[-1] = length
     v = np.maximum(v, 0.0)
