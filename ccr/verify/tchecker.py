@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from ccr.fileio import write_atomic
 from ccr.verify.uppaal import TALocation, TAModel, build_ta_model
 
 if TYPE_CHECKING:
@@ -123,5 +124,5 @@ def export_tchecker(
 
     net, _ = build_network(plan, timeline, drift)
     model = build_ta_model(net, conflicts)
-    Path(path).write_text(tchecker_text(model), encoding="utf-8")
+    write_atomic(path, tchecker_text(model))
     return model

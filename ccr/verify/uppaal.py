@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 from xml.sax.saxutils import escape
 
+from ccr.fileio import write_atomic
 from ccr.verify.stn import TimingNetwork
 
 if TYPE_CHECKING:
@@ -275,5 +276,5 @@ def export_uppaal(
 
     net, _ = build_network(plan, timeline, drift)
     model = build_ta_model(net, conflicts)
-    Path(path).write_text(uppaal_xml(model), encoding="utf-8")
+    write_atomic(path, uppaal_xml(model))
     return model
