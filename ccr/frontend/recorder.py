@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
@@ -212,7 +211,3 @@ def recording(source: str) -> Iterator[Recorder]:
     finally:
         _current.reset(token)
 
-
-def is_finite_number(value: object) -> bool:
-    """True for a real, finite number (bool excluded)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)

@@ -45,6 +45,3 @@ class Timeline:
         """Robot names in declaration order."""
         return tuple(r.name for r in self.robots)
 
-    def barriers_after_segment(self, robot: str, index: int) -> list[Barrier]:
-        """Barriers that ``robot`` meets right after its segment ``index`` (maybe several)."""
-        return [b for b in self.barriers if robot in b.robots and b.segments_before(robot) == index + 1]

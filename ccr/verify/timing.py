@@ -749,11 +749,6 @@ def _pair_hits(
     return hits
 
 
-def _planned_gap(a: Piece, b: Piece) -> float:
-    """Time between two planned occupancies (<= 0 when they overlap)."""
-    return max(b.t0 - a.t1, a.t0 - b.t1)
-
-
 def _line(src: SrcLoc | None) -> str:
     return str(src) if src is not None else "?"
 
