@@ -26,7 +26,7 @@ EXIT_INTERNAL = 3
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ccr",
-        description="CCR: compile, verify and simulate CCRScript choreographies for stage robots.",
+        description="CCR: compile and verify CCRScript choreographies for stage robots.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     comp = sub.add_parser(

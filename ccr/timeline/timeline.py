@@ -18,8 +18,6 @@ import networkx as nx
 from ccr.diagnostics import Diagnostic
 from ccr.timeline.ir import Barrier, RobotDecl, Scene, Segment
 
-NodeKey = tuple[str, ...] | tuple[str, str, int] | tuple[str, int]
-
 
 @dataclass(frozen=True)
 class Timeline:
