@@ -21,6 +21,7 @@ from ccr.diagnostics import Diagnostic
 
 if TYPE_CHECKING:
     from ccr.compile import CompileResult
+    from ccr.verify.timing import TimingReport
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ def verify(
     timing = analyze_timing(plan, result.timeline, drift=drift, clearance=clearance)
     found.extend(timing.diagnostics)
     if uppaal is not None or tchecker is not None:
-        _export(result, timing, drift, uppaal, tchecker)
+        _export(result, timing, uppaal, tchecker)
     found.sort(key=lambda d: (d.t_start if d.t_start is not None else -1.0, d.code))
     timing_lines = timing.summary_lines()
     # The first line bounds the whole show; the rest are per barrier and read as its details.
@@ -86,13 +87,15 @@ def verify(
 
 
 def _export(
-    result: CompileResult, timing: object, drift: float, uppaal: Path | None, tchecker: Path | None
+    result: CompileResult, timing: TimingReport, uppaal: Path | None, tchecker: Path | None
 ) -> None:
-    from ccr.verify.tchecker import export_tchecker
-    from ccr.verify.uppaal import export_uppaal
+    """Write the exports from the network the analysis already built (built once for both)."""
+    from ccr.fileio import write_atomic
+    from ccr.verify.tchecker import tchecker_text
+    from ccr.verify.uppaal import build_ta_model, uppaal_xml
 
-    conflicts = getattr(timing, "conflicts", ())
+    model = build_ta_model(timing.network, timing.conflicts)
     if uppaal is not None:
-        export_uppaal(result.plan, result.timeline, drift, conflicts, uppaal)
+        write_atomic(uppaal, uppaal_xml(model))
     if tchecker is not None:
-        export_tchecker(result.plan, result.timeline, drift, conflicts, tchecker)
+        write_atomic(tchecker, tchecker_text(model))

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ccr.fileio import write_atomic
-from ccr.verify.uppaal import TALocation, TAModel, build_ta_model
+from ccr.verify.uppaal import TALocation, TAModel, ta_model_of
 
 if TYPE_CHECKING:
     from ccr.timeline.plan import Plan
@@ -120,9 +120,6 @@ def export_tchecker(
     path: str | Path,
 ) -> TAModel:
     """Write the TChecker model of ``plan`` under ``drift`` with a label per conflict."""
-    from ccr.verify.timing import build_network
-
-    net, _ = build_network(plan, timeline, drift)
-    model = build_ta_model(net, conflicts)
+    model = ta_model_of(plan, timeline, drift, conflicts)
     write_atomic(path, tchecker_text(model))
     return model

@@ -272,9 +272,14 @@ def export_uppaal(
     path: str | Path,
 ) -> TAModel:
     """Write the UPPAAL model of ``plan`` under ``drift`` with one query per conflict."""
+    model = ta_model_of(plan, timeline, drift, conflicts)
+    write_atomic(path, uppaal_xml(model))
+    return model
+
+
+def ta_model_of(plan: Plan, timeline: Timeline, drift: float, conflicts: Sequence[Conflict]) -> TAModel:
+    """The timed-automaton network of ``plan`` under ``drift`` that both exporters write."""
     from ccr.verify.timing import build_network
 
     net, _ = build_network(plan, timeline, drift)
-    model = build_ta_model(net, conflicts)
-    write_atomic(path, uppaal_xml(model))
-    return model
+    return build_ta_model(net, conflicts)
