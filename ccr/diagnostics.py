@@ -29,12 +29,31 @@ CODES = frozenset(
 
 
 @dataclass(frozen=True, slots=True)
+class CallSite:
+    """One enclosing call of a user function: the line that called it, and which call it was.
+
+    ``call`` numbers the calls of one recording (two runs of the same line in a loop get
+    different numbers), so a tool can group everything a single call produced.
+    """
+
+    file: str
+    line: int
+    call: int
+
+
+@dataclass(frozen=True, slots=True)
 class SrcLoc:
-    """A place in the user's script: the innermost frame outside the ``ccr`` package."""
+    """A place in the user's script: the innermost frame outside the ``ccr`` package.
+
+    ``callers`` is the chain of user-function calls that led there, innermost first (empty for
+    an instruction written at module level, and for locations not recorded by an instruction).
+    It is left out of comparison and hashing, so two runs of one line are still the same place.
+    """
 
     file: str
     line: int
     function: str | None = None
+    callers: tuple[CallSite, ...] = field(default=(), compare=False, repr=False)
 
     def __str__(self) -> str:
         return f"{self.file}:{self.line}"

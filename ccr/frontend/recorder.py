@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 from ccr.diagnostics import Diagnostic, ScriptError, SrcLoc, warning
-from ccr.frontend.srcloc import user_srcloc
+from ccr.frontend.srcloc import CallTracker, user_srcloc
 from ccr.frontend.units import SpeedConstant
 from ccr.timeline.ir import (
     Color,
@@ -84,6 +84,8 @@ class Recorder:
     global_speed: dict[str, _Setting] = field(default_factory=dict)
     robot_speed: dict[str, dict[str, _Setting]] = field(default_factory=dict)
     _clamp_warned: set[tuple[str, str, int]] = field(default_factory=set)
+    #: Numbers user-function calls, so each instruction's location carries its call chain.
+    calls: CallTracker = field(default_factory=CallTracker)
 
     # --- queries used by the vocabulary ---------------------------------------------------
 

@@ -156,7 +156,7 @@ def _normalize_control(raw: str, instruction: str) -> str:
 
 
 def _record(rec: Recorder, robot_: Robot, kind: str, spec: Any, control: str | None) -> None:
-    src = user_srcloc()
+    src = user_srcloc(calls=rec.calls)
     speed = rec.speed_settings(robot_, src)
     rec.events.append(Instruction(robot_.name, kind, spec, src, speed, control))
     rec.robots[robot_.name].moved = True
@@ -363,7 +363,7 @@ def synchronize(*robots: object) -> None:
             chosen.append(robot_.name)
     else:
         chosen = list(rec.robots)
-    rec.events.append(Sync(tuple(chosen), user_srcloc()))
+    rec.events.append(Sync(tuple(chosen), user_srcloc(calls=rec.calls)))
 
 
 def _speed(quantity: str, args: tuple[Any, ...]) -> None:
