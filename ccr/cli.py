@@ -60,6 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    # Target commands register themselves and set `run` (see each target's command module).
+    from ccr.targets.mcap.command import add_parser as add_mcap
+
+    add_mcap(sub)
     return parser
 
 
@@ -167,6 +171,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "compile":
             return _compile(args)
+        if hasattr(args, "run"):
+            return int(args.run(args))
     except KeyboardInterrupt:
         print("ccr: interrupted", file=sys.stderr)
         return 130

@@ -1,1 +1,23 @@
-"""Not implemented yet: Foxglove MCAP logs of a plan and of simulated runs."""
+"""Foxglove MCAP logs of a plan, and of recorded runs against it (``ccr export mcap``).
+
+``show_from_plan(plan.to_json())`` gathers what to draw, ``write_mcap(show, path)`` writes the
+file, ``foxglove_layout(show)`` the layout beside it. See ``docs/mcap.md``.
+"""
+
+from ccr.targets.mcap.layout import foxglove_layout, layout_text
+from ccr.targets.mcap.show import Show, ShowInputError, Track, show_from_plan, with_executed, with_logs
+from ccr.targets.mcap.writer import mcap_bytes, show_messages, write_mcap
+
+__all__ = [
+    "Show",
+    "ShowInputError",
+    "Track",
+    "foxglove_layout",
+    "layout_text",
+    "mcap_bytes",
+    "show_from_plan",
+    "show_messages",
+    "with_executed",
+    "with_logs",
+    "write_mcap",
+]

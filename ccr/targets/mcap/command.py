@@ -1,0 +1,136 @@
+"""``ccr export mcap PLAN_OR_SCRIPT -o show.mcap``: the command-line side of the MCAP target."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from ccr.diagnostics import CCRError, Diagnostic
+from ccr.fileio import write_atomic
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 2, 3
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``ccr export mcap``."""
+    export = subparsers.add_parser(
+        "export",
+        help="export a plan for outside tools (mcap: Foxglove logs)",
+        description="Export a compiled show for outside tools.",
+    )
+    formats = export.add_subparsers(dest="format", required=True, metavar="FORMAT")
+    mcap = formats.add_parser(
+        "mcap",
+        help="an MCAP log for Foxglove, with a layout file beside it",
+        description="Write the show as an MCAP file that Foxglove opens as it is: the stage and the "
+        "robots in 3D, each robot's pose, speed and wheel speeds, and every diagnostic in the log; "
+        "and a Foxglove layout (3D scene, wheel plots, log) beside it.",
+    )
+    mcap.add_argument("input", metavar="PLAN_OR_SCRIPT", help="a show script (.py) or a plan.json")
+    mcap.add_argument("-o", "--output", default="show.mcap", metavar="FILE", help="the MCAP file (default show.mcap)")
+    mcap.add_argument(
+        "--executed",
+        metavar="FILE",
+        help="also write a recording of a run (executed.json: plan.json's sample format) under /executed/...",
+    )
+    mcap.add_argument(
+        "--report", metavar="FILE", help="log the diagnostics of a `ccr compile --report FILE` run (for a plan.json)"
+    )
+    mcap.add_argument("--verify", action="store_true", help="verify the script first and log what it finds")
+    mcap.add_argument(
+        "--start",
+        metavar="ISO",
+        help="the instant the show starts, e.g. 2026-12-15T19:30:00+01:00 "
+        "(default: the Unix epoch, so log times read as show time)",
+    )
+    mcap.add_argument("--no-layout", action="store_true", help="do not write the Foxglove layout beside the file")
+    mcap.add_argument("--no-cache", action="store_true", help="re-fit every path when compiling a script")
+    mcap.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    mcap.set_defaults(run=run)
+
+
+def layout_path(output: Path) -> Path:
+    """Where the layout goes: ``show.mcap`` -> ``show.layout.json``."""
+    return output.with_name(output.stem + ".layout.json")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``ccr export mcap``; returns the exit code."""
+    from ccr.targets.mcap.layout import layout_text
+    from ccr.targets.mcap.show import (
+        ShowInputError,
+        diagnostics_from_report,
+        read_json,
+        show_from_plan,
+        with_executed,
+        with_logs,
+    )
+    from ccr.targets.mcap.writer import write_mcap
+
+    output = Path(args.output)
+    try:
+        start_ns = _start_ns(args.start) if args.start else 0
+        source = Path(args.input)
+        if source.suffix == ".json":
+            if args.verify:
+                raise ShowInputError("--verify needs the script: give show.py instead of its plan.json")
+            doc = read_json(source, "plan")
+            show = show_from_plan(doc, origin=str(source))
+        else:
+            plan_doc, diagnostics = _compile(source, args, output)
+            show = show_from_plan(plan_doc, diagnostics, origin=str(source))
+        if args.report:
+            show = with_logs(show, diagnostics_from_report(read_json(args.report, "report"), args.report))
+        if args.executed:
+            show = with_executed(show, read_json(args.executed, "recording"), args.executed)
+    except CCRError as exc:
+        for d in exc.diagnostics:
+            print(d.format(), file=sys.stderr)
+        return EXIT_INTERNAL if any(d.code == "internal-error" for d in exc.diagnostics) else EXIT_BAD_INPUT
+    except ShowInputError as exc:
+        print(f"ccr: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    size = write_mcap(show, output, start_ns)
+    if not args.no_layout:
+        write_atomic(layout_path(output), layout_text(show))
+    if not args.quiet:
+        extra = f" and {len(show.executed)} recorded" if show.executed else ""
+        print(
+            f"wrote {output} ({size / 1024:.0f} KiB): {len(show.robots)} robots planned{extra}, "
+            f"{show.duration:.2f} s, {len(show.logs)} log lines"
+            + ("" if args.no_layout else f"; layout {layout_path(output)}")
+        )
+    return EXIT_OK
+
+
+def _compile(script: Path, args: argparse.Namespace, output: Path) -> tuple[dict[str, Any], list[Diagnostic]]:
+    from ccr.compile import compile_file
+
+    result = compile_file(script, cache_dir=None if args.no_cache else output.parent / ".ccr-cache")
+    diagnostics = list(result.plan.diagnostics)
+    if args.verify:
+        from ccr.verify import verify
+
+        diagnostics.extend(verify(result).diagnostics)
+    for d in diagnostics:
+        print(d.format(), file=sys.stderr)
+    return result.plan.to_json(), diagnostics
+
+
+def _start_ns(text: str) -> int:
+    from ccr.targets.mcap.show import ShowInputError
+
+    try:
+        # Python 3.10's parser does not know the "Z" suffix.
+        when = datetime.fromisoformat(text[:-1] + "+00:00" if text.endswith("Z") else text)
+    except ValueError:
+        raise ShowInputError(f"--start {text!r}: expected an ISO 8601 instant like 2026-12-15T19:30:00+01:00") from None
+    if when.tzinfo is None:
+        raise ShowInputError(f"--start {text!r}: give the time zone, e.g. {text}+01:00 or {text}Z")
+    delta = when - datetime(1970, 1, 1, tzinfo=timezone.utc)
+    if delta.total_seconds() < 0:
+        raise ShowInputError(f"--start {text!r}: must not be before 1970")
+    return (delta.days * 86_400 + delta.seconds) * 1_000_000_000 + delta.microseconds * 1_000
