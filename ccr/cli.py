@@ -61,9 +61,11 @@ def _parser() -> argparse.ArgumentParser:
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
     # Target commands register themselves and set `run` (see each target's command module).
+    from ccr.targets.annotate.command import add_parser as add_annotate
     from ccr.targets.mcap.command import add_parser as add_mcap
 
     add_mcap(sub)
+    add_annotate(sub)
     return parser
 
 

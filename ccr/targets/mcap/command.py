@@ -47,7 +47,9 @@ def add_parser(subparsers: Any) -> None:
         "(default: the Unix epoch, so log times read as show time)",
     )
     mcap.add_argument("--no-layout", action="store_true", help="do not write the Foxglove layout beside the file")
-    mcap.add_argument("--no-cache", action="store_true", help="re-fit every path when compiling a script")
+    mcap.add_argument(
+        "--no-cache", action="store_true", help="re-fit every path (ignore out/.ccr-cache, which ccr compile fills)"
+    )
     mcap.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
     mcap.set_defaults(run=run)
 
@@ -80,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
             doc = read_json(source, "plan")
             show = show_from_plan(doc, origin=str(source))
         else:
-            plan_doc, diagnostics = _compile(source, args, output)
+            plan_doc, diagnostics = _compile(source, args)
             show = show_from_plan(plan_doc, diagnostics, origin=str(source))
         if args.report:
             show = with_logs(show, diagnostics_from_report(read_json(args.report, "report"), args.report))
@@ -106,10 +108,15 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _compile(script: Path, args: argparse.Namespace, output: Path) -> tuple[dict[str, Any], list[Diagnostic]]:
+#: The path-fit cache that ``ccr compile`` fills with its default ``--out``: reusing it makes an
+#: export right after a compile cost no fitting.
+DEFAULT_CACHE = Path("out") / ".ccr-cache"
+
+
+def _compile(script: Path, args: argparse.Namespace) -> tuple[dict[str, Any], list[Diagnostic]]:
     from ccr.compile import compile_file
 
-    result = compile_file(script, cache_dir=None if args.no_cache else output.parent / ".ccr-cache")
+    result = compile_file(script, cache_dir=None if args.no_cache else DEFAULT_CACHE)
     diagnostics = list(result.plan.diagnostics)
     if args.verify:
         from ccr.verify import verify

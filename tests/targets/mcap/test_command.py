@@ -24,6 +24,12 @@ def doctor() -> str | None:
     return str(beside) if beside.exists() else shutil.which("pymcap-cli")
 
 
+@pytest.fixture(autouse=True)
+def in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Run in a fresh folder: compiling a script fills the default fit cache, out/.ccr-cache."""
+    monkeypatch.chdir(tmp_path)
+
+
 @pytest.fixture()
 def plan_file(tmp_path: Path, compiled: CompileResult) -> Path:
     path = tmp_path / "plan.json"
