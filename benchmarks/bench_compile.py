@@ -40,11 +40,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ccr.compile import compile_file
 from ccr.frontend.runner import run_script
+from ccr.ir import Instruction
+from ccr.optimize import optimize
 from ccr.optimize.cache import PathCache
-from ccr.optimize.optimize import optimize
-from ccr.timeline.ir import Instruction
-from ccr.timeline.lower import lower
-from ccr.timeline.schedule import schedule
+from ccr.schedule import schedule
+from ccr.timeline import lower
 
 ROOT = Path(__file__).resolve().parent.parent
 STAGE_WIDTH, STAGE_DEPTH = 10.0, 5.0

@@ -23,10 +23,10 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from ccr.ir import Pose, PoseSpec, Segment, SpeedSettings
+from ccr.ir.robot_types import EV3
 from ccr.optimize.cache import PathCache
 from ccr.optimize.paths import curvature_limits, fit_path
-from ccr.timeline.ir import Pose, PoseSpec, Segment, SpeedSettings
-from ccr.timeline.robot_types import EV3
 
 sys.path.insert(0, str(FsPath(__file__).resolve().parent.parent))  # the stress set lives in tests/
 from tests.optimize._stress import stress_moves

@@ -28,11 +28,10 @@ import numpy as np
 
 sys.path.insert(0, str(FsPath(__file__).resolve().parent.parent))
 
-from ccr.optimize.path import FloatArray, Path, PathPiece
+from ccr.ir import FloatArray, Path, PathPiece, Pose, RobotType, Segment, SpeedSettings, StraightSpec
+from ccr.ir.robot_types import EV3
 from ccr.optimize.paths import sigma_max
 from ccr.optimize.profiles import profile_segment
-from ccr.timeline.ir import Pose, RobotType, Segment, SpeedSettings, StraightSpec
-from ccr.timeline.robot_types import EV3
 
 
 def random_path(rng: np.random.Generator, rtype: RobotType) -> Path:

@@ -82,7 +82,7 @@ def main() -> None:
             t0 = time.perf_counter()
             res = compile_source(show_source(n, m), f"bench_{n}x{m}.py")
             t1 = time.perf_counter()
-            rep = analyze_timing(res.plan, res.timeline, drift=0.05)
+            rep = analyze_timing(res.plan, drift=0.05)
             t2 = time.perf_counter()
             s = rep.stats
             print(
@@ -97,7 +97,7 @@ def main() -> None:
     src, _ = generate_show(8, 200, seed=1)
     res = compile_source(src, "generated_8x200.py")
     t1 = time.perf_counter()
-    rep = analyze_timing(res.plan, res.timeline, drift=0.05)
+    rep = analyze_timing(res.plan, drift=0.05)
     t2 = time.perf_counter()
     s = rep.stats
     print(

@@ -25,8 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from ccr.timeline.ir import Scene
-from ccr.timeline.plan import Plan
+from ccr.ir import Scene
+from ccr.schedule import Plan
 from ccr.verify.footprint import rect_separation
 from ccr.verify.geometry import check_geometry
 from ccr.verify.limits import check_limits

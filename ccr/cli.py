@@ -13,9 +13,15 @@ import sys
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
+from ccr.defaults import DEFAULT_CLEARANCE, DEFAULT_DRIFT, DEFAULT_DT
 from ccr.diagnostics import CCRError, Diagnostic, report_json
 from ccr.fileio import write_atomic
+
+if TYPE_CHECKING:
+    from ccr.schedule import Plan
+    from ccr.verify import Report
 
 EXIT_OK = 0
 EXIT_VERIFY_FAILED = 1
@@ -39,28 +45,46 @@ def _parser() -> argparse.ArgumentParser:
     comp.add_argument("--out", default="out", metavar="DIR", help="output folder (default: ./out)")
     comp.add_argument("--report", metavar="FILE", help="also write the diagnostics as JSON to FILE")
     comp.add_argument("--verify", action="store_true", help="verify the plan before rehearsal")
+    _verify_options(comp, "with --verify: ")
     comp.add_argument(
-        "--clearance",
-        type=_non_negative,
-        default=0.0,
-        metavar="M",
-        help="safety margin around each footprint for --verify, in metres (default 0)",
-    )
-    comp.add_argument(
-        "--drift",
-        type=_fraction,
-        default=0.05,
-        metavar="E",
-        help="relative timing drift for --verify: each segment takes d(1-E)..d(1+E) (default 0.05)",
-    )
-    comp.add_argument("--uppaal", metavar="FILE", help="with --verify: export the timing model as UPPAAL XML")
-    comp.add_argument("--tchecker", metavar="FILE", help="with --verify: export the timing model for TChecker")
-    comp.add_argument(
-        "--dt", type=_positive, default=0.02, metavar="S", help="sample period of the plan (default 0.02 s)"
+        "--dt",
+        type=_positive,
+        default=DEFAULT_DT,
+        metavar="S",
+        help=f"sample period of the plan (default {DEFAULT_DT} s)",
     )
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    ver = sub.add_parser(
+        "verify",
+        help="verify a plan file (no script needed)",
+        description="Check a plan.json for collisions, forbidden areas, stage edges, physical limits and "
+        "timing drift, as `ccr compile --verify` does, without the script.",
+    )
+    ver.add_argument("plan", help="a plan.json written by `ccr compile`")
+    ver.add_argument("--report", metavar="FILE", help="also write the diagnostics as JSON to FILE")
+    _verify_options(ver, "")
+    ver.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
     return parser
+
+
+def _verify_options(parser: argparse.ArgumentParser, prefix: str) -> None:
+    parser.add_argument(
+        "--clearance",
+        type=_non_negative,
+        default=DEFAULT_CLEARANCE,
+        metavar="M",
+        help=f"{prefix}safety margin around each footprint, in metres (default {DEFAULT_CLEARANCE:g})",
+    )
+    parser.add_argument(
+        "--drift",
+        type=_fraction,
+        default=DEFAULT_DRIFT,
+        metavar="E",
+        help=f"{prefix}relative timing drift: each segment takes d(1-E)..d(1+E) (default {DEFAULT_DRIFT})",
+    )
+    parser.add_argument("--uppaal", metavar="FILE", help=f"{prefix}export the timing model as UPPAAL XML")
+    parser.add_argument("--tchecker", metavar="FILE", help=f"{prefix}export the timing model for TChecker")
 
 
 def _positive(text: str) -> float:
@@ -127,19 +151,11 @@ def _compile(args: argparse.Namespace) -> int:
     summary_data: dict[str, object] = {}
     exit_code = EXIT_OK
     if args.verify:
-        from ccr.verify import verify
-
-        verdict = verify(
-            result,
-            clearance=args.clearance,
-            drift=args.drift,
-            uppaal=Path(args.uppaal) if args.uppaal else None,
-            tchecker=Path(args.tchecker) if args.tchecker else None,
-        )
-        diagnostics.extend(verdict.diagnostics)
-        summary = verdict.summary
-        summary_data = verdict.summary_data
-        if any(d.severity == "error" for d in verdict.diagnostics):
+        report_ = _run_verify(plan, args)
+        diagnostics.extend(report_.diagnostics)
+        summary = report_.summary
+        summary_data = report_.summary_data
+        if not report_.ok:
             exit_code = EXIT_VERIFY_FAILED
     write_atomic(out_dir / "plan.json", plan.dumps())
     _print_diagnostics(diagnostics)
@@ -160,6 +176,42 @@ def _compile(args: argparse.Namespace) -> int:
     return exit_code
 
 
+def _run_verify(plan: Plan, args: argparse.Namespace) -> Report:
+    """Verify and write the timing-model exports the command line asked for."""
+    from ccr.verify import verify
+
+    result = verify(
+        plan,
+        clearance=args.clearance,
+        drift=args.drift,
+        export_models=bool(args.uppaal or args.tchecker),
+    )
+    if args.uppaal and result.uppaal_xml is not None:
+        write_atomic(args.uppaal, result.uppaal_xml)
+    if args.tchecker and result.tchecker_text is not None:
+        write_atomic(args.tchecker, result.tchecker_text)
+    return result
+
+
+def _verify_file(args: argparse.Namespace) -> int:
+    from ccr.schedule import PlanFileError, load_plan
+
+    try:
+        plan = load_plan(args.plan)
+    except PlanFileError as exc:
+        print(f"ccr: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    result = _run_verify(plan, args)
+    diagnostics = list(plan.diagnostics) + list(result.diagnostics)
+    _print_diagnostics(diagnostics)
+    if args.report:
+        write_atomic(args.report, report_json(diagnostics, duration=plan.duration, summary=result.summary_data))
+    if not args.quiet:
+        print(f"verified {args.plan} (compiled from {plan.source})")
+        print(result.summary)
+    return EXIT_OK if result.ok else EXIT_VERIFY_FAILED
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ccr`` console command."""
     parser = _parser()
@@ -167,6 +219,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "compile":
             return _compile(args)
+        if args.command == "verify":
+            return _verify_file(args)
     except KeyboardInterrupt:
         print("ccr: interrupted", file=sys.stderr)
         return 130

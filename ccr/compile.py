@@ -1,4 +1,7 @@
-"""The whole compiler as one call: script file -> Script -> Timeline -> Motions -> Plan."""
+"""The whole compiler as one call: script file -> Script -> Timeline -> Motions -> Plan.
+
+This is the driver: the one module (with the CLI) that knows every stage. Stages never import it.
+"""
 
 from __future__ import annotations
 
@@ -6,16 +9,14 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from ccr.defaults import DEFAULT_DT
 from ccr.diagnostics import CCRError, Diagnostic
 from ccr.frontend.runner import run_script, run_source
-from ccr.optimize.cache import PathCache
-from ccr.optimize.optimize import Motions, optimize
+from ccr.ir import Script
+from ccr.optimize import Motions, PathCache, optimize
 from ccr.progress import Progress
-from ccr.timeline.ir import Script
-from ccr.timeline.lower import lower
-from ccr.timeline.plan import DEFAULT_DT, Plan
-from ccr.timeline.schedule import schedule
-from ccr.timeline.timeline import Timeline
+from ccr.schedule import Plan, PlanFileError, load_plan, schedule
+from ccr.timeline import Timeline, lower
 
 
 @dataclass(frozen=True)
@@ -74,3 +75,18 @@ def compile_source(source: str, filename: str = "<script>", dt: float = DEFAULT_
 def _order(d: Diagnostic) -> tuple[str, int, float]:
     loc = d.src[0] if d.src else None
     return (loc.file if loc else "", loc.line if loc else 0, d.t_start or 0.0)
+
+
+def plan_of(
+    path: str | os.PathLike[str], cache_dir: str | os.PathLike[str] | None = None, dt: float = DEFAULT_DT
+) -> Plan:
+    """The plan of a script (compiled) or of a plan file (``.json``, loaded): what every target reads.
+
+    Raises :class:`CCRError` with a located diagnostic when the script or the file is wrong.
+    """
+    if os.fspath(path).endswith(".json"):
+        try:
+            return load_plan(path)
+        except PlanFileError as exc:
+            raise CCRError([Diagnostic("error", "script-error", str(exc))]) from None
+    return compile_file(path, dt=dt, cache_dir=cache_dir).plan

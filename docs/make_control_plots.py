@@ -80,13 +80,13 @@ def plot(name: str, title: str, body: str) -> list[str]:
     for planned in robot.segments:
         seg = planned.segment
         ax.axvline(planned.t_start, color="#999999", lw=0.8, ls=":")
-        if seg.control and planned.motion.path is not None:
+        if seg.control.text and planned.motion.path is not None:
             # Interval bounds come from the profile itself (v_in/v_out do not move them here).
             res = profile_segment(seg, planned.motion.path, rtype)
             if abs(res.profile.duration - planned.motion.profile.duration) < 1e-6:
                 for t0, t1, kind in res.intervals:
                     ax.axvspan(planned.t_start + t0, planned.t_start + t1, color=_SHADE[kind], lw=0)
-        ax.text(planned.t_start, 0.0, f" {seg.kind} {seg.control or ''}", fontsize=7, va="bottom")
+        ax.text(planned.t_start, 0.0, f" {seg.kind} {seg.control.text or ''}", fontsize=7, va="bottom")
     ax.plot(smp.t, np.abs(smp.v), color="black", lw=1.6, label="path speed |v|")
     ax.plot(smp.t, np.abs(smp.wheel_left) * rim, color="#1e88e5", lw=0.9, label="left wheel")
     ax.plot(smp.t, np.abs(smp.wheel_right) * rim, color="#e53935", lw=0.9, label="right wheel")

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from ccr.compile import compile_source
 from ccr.diagnostics import CCRError
 from ccr.frontend import run_source
-from ccr.timeline.plan import Plan
+from ccr.schedule import Plan
 
 HEADER = "from ccr import *\nscene(width=10, depth=5)\n"
 ROBOTS = ["A", "B", "C"]

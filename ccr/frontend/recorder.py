@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from ccr.diagnostics import Diagnostic, ScriptError, SrcLoc, warning
 from ccr.frontend.srcloc import user_srcloc
 from ccr.frontend.units import SpeedConstant
-from ccr.timeline.ir import (
+from ccr.ir import (
     Color,
     ForbiddenArea,
     Instruction,

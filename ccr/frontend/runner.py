@@ -16,7 +16,7 @@ from pathlib import Path
 from ccr.diagnostics import CCRError, ScriptError, SrcLoc, error
 from ccr.frontend.recorder import recording
 from ccr.frontend.srcloc import display_name, is_ccr_file, traceback_srcloc
-from ccr.timeline.ir import Script
+from ccr.ir import Script
 
 
 def run_script(path: str | os.PathLike[str]) -> Script:

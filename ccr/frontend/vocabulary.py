@@ -15,9 +15,11 @@ from ccr.diagnostics import ScriptError, SrcLoc
 from ccr.frontend.recorder import Recorder, Robot, _Setting, current
 from ccr.frontend.srcloc import user_srcloc
 from ccr.frontend.units import BACKWARD, FORWARD, SMART, PathOption, SceneUnit, SpeedConstant
-from ccr.timeline.ir import (
+from ccr.ir import (
+    UNSHAPED,
     ArcSpec,
     Color,
+    ControlPlan,
     ForbiddenArea,
     Instruction,
     Pose,
@@ -28,8 +30,9 @@ from ccr.timeline.ir import (
     StraightSpec,
     Sync,
     WaitSpec,
+    parse_control,
 )
-from ccr.timeline.robot_types import EV3, HUMAN, calibrated, load_robot_type
+from ccr.ir.robot_types import EV3, HUMAN, calibrated, load_robot_type
 
 _SCENE_UNIT_HELP = {
     "sw": "the scene width",
@@ -120,7 +123,7 @@ def _pose_args(args: tuple[Any, ...], instruction: str) -> tuple[Pose, tuple[Any
 
 def _extras(
     rest: tuple[Any, ...], instruction: str, allow_option: bool, control: str | None
-) -> tuple[str | None, PathOption | None]:
+) -> tuple[ControlPlan, PathOption | None]:
     """The optional control string and path option after a move's geometry."""
     option: PathOption | None = None
     for value in rest:
@@ -143,19 +146,18 @@ def _extras(
                 "an optional control string like \"++__--\""
                 + (" and an optional forward / backward / smart" if allow_option else "")
             )
-    return (_normalize_control(control, instruction) if control is not None else None), option
+    return _parse_control(control, instruction), option
 
 
-def _normalize_control(raw: str, instruction: str) -> str:
-    from ccr.optimize.control import normalize_control
-
+def _parse_control(raw: str | None, instruction: str) -> ControlPlan:
+    """The control string parsed once, here; every later stage reads the parsed form."""
     try:
-        return normalize_control(raw)
+        return parse_control(raw)
     except ValueError as exc:
         raise _fail(f"{instruction}: {exc}") from None
 
 
-def _record(rec: Recorder, robot_: Robot, kind: str, spec: Any, control: str | None) -> None:
+def _record(rec: Recorder, robot_: Robot, kind: str, spec: Any, control: ControlPlan) -> None:
     src = user_srcloc()
     speed = rec.speed_settings(robot_, src)
     rec.events.append(Instruction(robot_.name, kind, spec, src, speed, control))
@@ -346,7 +348,7 @@ def wait(rob: object, *args: Any) -> None:
     seconds = _number(args[0], "the time", "wait")
     if seconds < 0:
         raise _fail(f"wait: the time must not be negative (got {seconds:g} s)")
-    _record(rec, robot_, "wait", WaitSpec(seconds), None)
+    _record(rec, robot_, "wait", WaitSpec(seconds), UNSHAPED)
 
 
 def synchronize(*robots: object) -> None:

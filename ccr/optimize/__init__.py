@@ -1,6 +1,8 @@
-"""Path generation and speed profiles.
+"""The optimize stage: ``optimize(timeline) -> Motions``: a curvature-bounded path (Reeds-Shepp /
+Dubins warm start, CasADi continuous-curvature fit) and a speed profile (control strings, Ruckig,
+wheel limits) for every segment."""
 
-The stage's entry point is :func:`ccr.optimize.optimize.optimize` (``Timeline -> Motions``).
-This package module stays light: importing a submodule such as ``ccr.optimize.control`` must
-not pull in CasADi.
-"""
+from ccr.optimize.cache import PathCache
+from ccr.optimize.optimize import Motions, optimize
+
+__all__ = ["Motions", "PathCache", "optimize"]

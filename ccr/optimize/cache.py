@@ -19,7 +19,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 
-from ccr.optimize.path import PathPiece
+from ccr.ir import PathPiece
 
 
 def _source_fingerprint() -> str:

@@ -14,7 +14,7 @@ stands there, at the start or at a cusp).  The state ``(x, y, theta, k)`` evolve
     dx/ds = g cos(theta),  dy/ds = g sin(theta),  dtheta/ds = -g k,  dk/ds = sigma_j
 
 (math frame, CCR curvature: positive clockwise), so the result is exactly a sequence of
-:class:`~ccr.optimize.path.PathPiece` (lines, arcs, clothoids).  Constraints: the end pose
+:class:`~ccr.ir.PathPiece` (lines, arcs, clothoids).  Constraints: the end pose
 (heading with the warm start's winding) and ``|k| <= k_max`` at every interval end (k is linear
 in between).  The objective is the total length.  Fixing sigma's magnitude (rather than leaving
 it free in ``[-sigma_max, sigma_max]`` with a ``sigma^2`` regulariser) keeps the NLP small and
@@ -40,9 +40,8 @@ from typing import Any
 
 import numpy as np
 
-from ccr.optimize.path import Path, PathPiece
+from ccr.ir import Gear, Path, PathPiece, Pose
 from ccr.optimize.steering import Word, dubins_words, integrate_parts, reeds_shepp_words
-from ccr.timeline.ir import Gear, Pose
 
 #: Sub-intervals and Gauss-Legendre nodes per interval for the position integral.
 _SUB = 6

@@ -1,6 +1,6 @@
 """The optimize stage: ``optimize(timeline) -> Motions``.
 
-Each segment gets a geometric :class:`~ccr.optimize.path.Path` from :func:`fit_path` and each
+Each segment gets a geometric :class:`~ccr.ir.Path` from :func:`fit_path` and each
 robot's chain of segments gets its speed profiles from :func:`profile_chain` (profiles of one
 robot depend on each other through ``=`` hand-overs and barriers).
 """
@@ -10,13 +10,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ccr.diagnostics import Diagnostic
+from ccr.ir import Motion, Path
 from ccr.optimize.cache import PathCache
-from ccr.optimize.motion import Motion
-from ccr.optimize.path import Path
 from ccr.optimize.paths import fit_path
 from ccr.optimize.profiles import profile_chain
 from ccr.progress import NoProgress, Progress
-from ccr.timeline.timeline import Timeline
+from ccr.timeline import Timeline
 
 
 @dataclass(frozen=True)

@@ -17,17 +17,14 @@ import math
 
 import numpy as np
 
+from ccr.defaults import SIGMA_SHARE
 from ccr.diagnostics import Diagnostic, error, warning
+from ccr.ir import ArcSpec, Path, PathPiece, Pose, PoseSpec, RobotType, Segment, StraightSpec, WaitSpec
 from ccr.optimize.cache import CachedFit, PathCache, fit_key
-from ccr.optimize.path import Path, PathPiece
 from ccr.optimize.steering import Word, relative_target, shortest_word
-from ccr.timeline.ir import ArcSpec, Pose, PoseSpec, RobotType, Segment, StraightSpec, WaitSpec
 
 __all__ = ["curvature_limits", "fit_path", "sigma_max"]
 
-#: Share of the wheel acceleration limit that a curvature change may use at top speed; the rest
-#: is left to the speed profile (see :func:`sigma_max`).
-SIGMA_SHARE = 0.5
 #: End-pose tolerance every emitted path meets (m, degrees).
 END_TOL_POS = 1e-3
 END_TOL_DEG = 0.1

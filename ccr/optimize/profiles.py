@@ -13,7 +13,7 @@ either
   ended later) that passes under it, so a falling limit is followed closely.  The result is
   checked against the limit as a whole, with more conservative tiers as the fallback.  On lines
   and arcs this is a single Ruckig call, which is time-optimal under the jerk limit; or
-* shaped by its control string (see :mod:`ccr.optimize.control`): start ramp, n intervals of
+* shaped by its control string (see :mod:`ccr.ir`): start ramp, n intervals of
   equal time, end ramp, built from the same symmetric jerk-limited speed transitions that Ruckig
   produces, with the interval length solved so that the move covers its path exactly and each
   level clamped by the limit where it is driven.
@@ -40,14 +40,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
+from ccr.defaults import CONTROL_PERIOD, SIGMA_SHARE
 from ccr.diagnostics import Diagnostic, warning
-from ccr.optimize.control import SPEED_STEP, ControlPlan, parse_control
-from ccr.optimize.motion import PROFILE_STEP, Profile
-from ccr.optimize.path import FloatArray, Path, PathPiece
-from ccr.timeline.ir import RobotType, Segment
+from ccr.ir import SPEED_STEP, ControlPlan, FloatArray, Path, PathPiece, Profile, RobotType, Segment
 
-#: The EV3 control period (s): a wheel speed step must be one the motor follows within it.
-CONTROL_PERIOD = 0.02
 #: Clothoid pieces are split into cells no longer than this (m), each with the speed limit of its
 #: worst point, which is at most ``b/2 * sigma * 0.05`` conservative (about 2 % for the EV3's
 #: sharpest clothoids).  Finer cells would be less conservative in principle but step the limit
@@ -58,8 +54,6 @@ _CELL = 0.05
 _CELL_DK = 0.25
 #: ... but not shorter than this (m).
 _CELL_MIN = 0.005
-#: Share of the wheel acceleration that a curvature change may use (as in the path fit).
-SIGMA_SHARE = 0.5
 #: Relative room left below the speed a join could just reach, so Ruckig's own tolerances never
 #: find the join a hair too short (it then cruises for a few micrometres instead).
 _ROOM = 1e-6
@@ -260,21 +254,8 @@ def _sample_pieces(pieces: Sequence[tuple[float, float]], v0: float) -> tuple[Fl
 
 
 def _evaluate(pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
-    """Sample the pieces (starting at s=0, v=v0, a=0) uniformly at about PROFILE_STEP."""
-    knots = _knots(pieces, v0)
-    tk, vk = knots[0], knots[2]
-    duration = float(tk[-1])
-    count = max(2, math.ceil(duration / PROFILE_STEP - 1e-9) + 1)
-    t = np.linspace(0.0, duration, count)
-    s, v, a = _at_times(knots, t)
-    s = np.minimum(np.maximum.accumulate(np.maximum(s, 0.0)), length)
-    s[-1] = length
-    v = np.maximum(v, 0.0)
-    # Rounding leaves a stop a few 1e-12 m/s short of zero on long moves; a hand-over speed is
-    # never that small (it is at least a joint's cap, centimetres per second).
-    v[-1] = float(vk[-1]) if vk[-1] > 1e-9 else 0.0
-    a[-1] = 0.0
-    return Profile(t, s, v, a)
+    """The exact profile of constant-jerk pieces starting at s=0, v=v0, a=0."""
+    return Profile.from_jerks(pieces, v0, length)
 
 
 # --- limits along a path --------------------------------------------------------------------
@@ -882,7 +863,7 @@ def profile_segment(
     ``v_in`` is used only when the control string starts with ``=``, ``v_out`` only when it
     ends with ``=``; the caller (:func:`profile_chain`) keeps both within the joint's limits.
     """
-    plan = parse_control(segment.control)
+    plan = segment.control
     phases = _phases(path, rtype)
     if not phases:
         return SegmentProfile(Profile.still(0.0))
@@ -978,7 +959,7 @@ def _handover_speed(before: Segment, path_before: Path, after: Segment, path_aft
     )
     nxt = _phases(path_after, rtype)[0]
     # A shapeless next move holds at most its own maxSpeed; a shaped one may carry any level.
-    cruise = after.speed.max_speed if parse_control(after.control).shapeless else math.inf
+    cruise = after.speed.max_speed if after.control.shapeless else math.inf
     cap = min(cap, cruise, nxt.top)
     # The next move must still be able to stop within its first phase at its own deceleration.
     decel = min(after.speed.deceleration, nxt.accel)
@@ -1003,7 +984,7 @@ def _slow_joint(
     cap = joint_speed_limit(rtype, k0, k1)
     if not math.isfinite(cap) or v_out <= 0.0 or v_out < cap * (1.0 - 1e-9):
         return None
-    plan = parse_control(before.control)
+    plan = before.control
     requested = before.speed.max_speed * SPEED_STEP ** (plan.levels[-1] if plan.levels else 0)
     requested = min(requested, wheel_speed_limit(rtype, k0), wheel_speed_limit(rtype, k1))
     if v_out >= SLOW_JOINT * requested:
@@ -1045,7 +1026,7 @@ def profile_chain(
             profiles.append(Profile.still(float(duration)))
             carry = 0.0
             continue
-        plan = parse_control(seg.control)
+        plan = seg.control
         v_out = 0.0
         if plan.end == "handover" and i + 1 < len(segments) and not stops_after[i]:
             nxt, nxt_path = segments[i + 1], paths[i + 1]
@@ -1053,7 +1034,7 @@ def profile_chain(
                 nxt_path is not None
                 and not nxt.is_wait
                 and nxt_path.length > 0.0
-                and parse_control(nxt.control).start == "carry"
+                and nxt.control.start == "carry"
             ):
                 v_out = _handover_speed(seg, path, nxt, nxt_path, rtype)
                 slow = _slow_joint(seg, path, nxt, nxt_path, rtype, v_out)

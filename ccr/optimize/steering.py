@@ -17,8 +17,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ccr.optimize.path import PathPiece
-from ccr.timeline.ir import Gear, Pose
+from ccr.ir import Gear, PathPiece, Pose
 
 _TWO_PI = 2.0 * math.pi
 #: A candidate word must land within this distance (m, rad) of the target to be accepted.

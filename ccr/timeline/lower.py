@@ -11,7 +11,7 @@ import math
 
 import networkx as nx
 
-from ccr.timeline.ir import (
+from ccr.ir import (
     ArcSpec,
     Barrier,
     Instruction,

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import networkx as nx
 
 from ccr.diagnostics import Diagnostic
-from ccr.timeline.ir import Barrier, RobotDecl, Scene, Segment
+from ccr.ir import Barrier, RobotDecl, Scene, Segment
 
 
 @dataclass(frozen=True)

@@ -1,38 +1,46 @@
-"""Verification: ``verify(result) -> Verdict``: geometry, physical limits and timing drift.
+"""The verify stage: ``verify(plan) -> Report``: geometry, physical limits and timing drift.
 
 - geometry (``geometry.py``, python-fcl): robot against robot at the same time (``collision``,
   error), forbidden areas (``forbidden-area``) and stage edges (``outside-scene``), warnings;
 - limits (``limits.py``): speeds, accelerations and curvature beyond the robot type (``limit``);
 - timing (``timing.py``, temporal networks and zones): places where robots that miss each other
   in the plan can meet when segments run early or late (``drift-collision``), and show-time bounds;
-- exports of the timing model for UPPAAL and TChecker.
+- the timing model as UPPAAL XML and TChecker text, returned on the report (the CLI writes them).
 
-Heavy dependencies are imported inside :func:`verify`, so importing this package stays cheap.
+``verify`` reads a :class:`~ccr.schedule.Plan` only (compiled in memory or loaded from
+``plan.json``), so a technician can check a plan file without its script. Heavy dependencies are
+imported inside :func:`verify`, so importing this package stays cheap.
 """
 
 from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ccr.defaults import DEFAULT_CLEARANCE, DEFAULT_DRIFT
 from ccr.diagnostics import Diagnostic
 
 if TYPE_CHECKING:
-    from ccr.compile import CompileResult
-    from ccr.verify.timing import TimingReport
+    from ccr.schedule import Plan
+
+__all__ = ["Report", "verify"]
 
 
 @dataclass(frozen=True)
-class Verdict:
-    """What ``--verify`` found: diagnostics (sorted by time) and the printed summary."""
+class Report:
+    """What verification found: diagnostics (sorted by time), the printed summary, and the timing
+    model in the exchange formats when they were asked for."""
 
     diagnostics: tuple[Diagnostic, ...]
     summary: str
     #: The summary as data, for ``--report``: counts, show time (planned and under drift) and
     #: per barrier the release and each robot's wait.
     summary_data: dict[str, Any] = field(default_factory=dict)
+    #: The timing model as UPPAAL XML (``None`` unless ``export_models``).
+    uppaal_xml: str | None = None
+    #: The same model in TChecker's text format (``None`` unless ``export_models``).
+    tchecker_text: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -41,26 +49,29 @@ class Verdict:
 
 
 def verify(
-    result: CompileResult,
-    clearance: float = 0.0,
-    drift: float = 0.05,
-    uppaal: Path | None = None,
-    tchecker: Path | None = None,
-) -> Verdict:
-    """Check a compiled show; optionally export the timing model for outside model checkers."""
+    plan: Plan,
+    clearance: float = DEFAULT_CLEARANCE,
+    drift: float = DEFAULT_DRIFT,
+    export_models: bool = False,
+) -> Report:
+    """Check a plan; with ``export_models`` also return the timing model for outside checkers."""
     from ccr.verify.geometry import check_geometry
     from ccr.verify.limits import check_limits
     from ccr.verify.summary import barrier_waits, format_summary
+    from ccr.verify.tchecker import tchecker_text
     from ccr.verify.timing import analyze_timing
+    from ccr.verify.uppaal import build_ta_model, uppaal_xml
 
-    plan = result.plan
     found: list[Diagnostic] = []
     found.extend(check_geometry(plan, clearance=clearance))
     found.extend(check_limits(plan))
-    timing = analyze_timing(plan, result.timeline, drift=drift, clearance=clearance)
+    timing = analyze_timing(plan, drift=drift, clearance=clearance)
     found.extend(timing.diagnostics)
-    if uppaal is not None or tchecker is not None:
-        _export(result, timing, uppaal, tchecker)
+    xml = tck = None
+    if export_models:
+        # One model, built from the network the analysis already has, for both formats.
+        model = build_ta_model(timing.network, timing.conflicts)
+        xml, tck = uppaal_xml(model), tchecker_text(model)
     found.sort(key=lambda d: (d.t_start if d.t_start is not None else -1.0, d.code))
     timing_lines = timing.summary_lines()
     # The first line bounds the whole show; the rest are per barrier and read as its details.
@@ -83,19 +94,4 @@ def verify(
             for bw in barrier_waits(plan)
         ],
     }
-    return Verdict(tuple(found), summary, data)
-
-
-def _export(
-    result: CompileResult, timing: TimingReport, uppaal: Path | None, tchecker: Path | None
-) -> None:
-    """Write the exports from the network the analysis already built (built once for both)."""
-    from ccr.fileio import write_atomic
-    from ccr.verify.tchecker import tchecker_text
-    from ccr.verify.uppaal import build_ta_model, uppaal_xml
-
-    model = build_ta_model(timing.network, timing.conflicts)
-    if uppaal is not None:
-        write_atomic(uppaal, uppaal_xml(model))
-    if tchecker is not None:
-        write_atomic(tchecker, tchecker_text(model))
+    return Report(tuple(found), summary, data, xml, tck)

@@ -3,7 +3,7 @@
 Shared by geometric verification (``ccr.verify.geometry``) and timing verification: every
 function takes arrays of poses (``x``, ``y`` in metres, ``heading`` in compass degrees: north = 0
 = +y, east = 90 = +x, clockwise positive) and returns one result per pose.  The footprint is the
-rectangle of :class:`~ccr.timeline.ir.Footprint`: ``length`` along the heading, ``width`` across
+rectangle of :class:`~ccr.ir.Footprint`: ``length`` along the heading, ``width`` across
 it, its centre ``offset`` metres ahead of the tracked point.  ``clearance`` (m) inflates the
 rectangle by that much on every side (square corners, so it contains the rounded inflation).
 
@@ -17,7 +17,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from ccr.timeline.ir import RobotType
+from ccr.ir import RobotType
 
 FloatArray = npt.NDArray[np.float64]
 

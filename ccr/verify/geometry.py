@@ -39,8 +39,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ccr.diagnostics import Diagnostic, SrcLoc, error, warning
-from ccr.timeline.ir import ForbiddenArea, heading_difference
-from ccr.timeline.plan import Plan, RobotPlan, evaluate_robot, sample_times
+from ccr.ir import ForbiddenArea, heading_difference
+from ccr.schedule import Plan, RobotPlan, evaluate_robot, sample_times
 from ccr.verify.footprint import (
     FloatArray,
     footprint_corners,

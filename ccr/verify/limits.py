@@ -18,15 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ccr.defaults import CONTROL_PERIOD
 from ccr.diagnostics import Diagnostic, error
-from ccr.timeline.plan import Plan, RobotPlan
+from ccr.schedule import Plan, RobotPlan
 from ccr.verify.footprint import FloatArray
 
-__all__ = ["CONTROL_PERIOD", "DEFAULT_TOLERANCE", "check_limits"]
+__all__ = ["DEFAULT_TOLERANCE", "check_limits"]
 
-#: The EV3 player's control period (s): a speed step the motor completes within one period at
-#: its acceleration limit is followable (the same model the profiles use at curvature jumps).
-CONTROL_PERIOD = 0.02
 
 #: Relative slack over each limit before it counts: samples are rounded and profiles are
 #: tabulated, so a plan that is exactly at a limit must not be flagged.

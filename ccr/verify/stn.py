@@ -43,6 +43,7 @@ import networkx as nx
 import numpy as np
 import numpy.typing as npt
 
+from ccr.defaults import DEFAULT_DRIFT
 from ccr.verify.dbm import DBM, EPS, INF
 
 FloatArray = npt.NDArray[np.float64]
@@ -148,14 +149,14 @@ class TimingNetwork:
         self,
         chains: Mapping[str, Sequence[Step]],
         barriers: Mapping[int, Sequence[str]],
-        drift: Mapping[str, float] | float = 0.05,
+        drift: Mapping[str, float] | float = DEFAULT_DRIFT,
         wait_drift: bool = False,
     ) -> None:
         self.robots: tuple[str, ...] = tuple(chains)
         self.chains: dict[str, tuple[Step, ...]] = {r: tuple(c) for r, c in chains.items()}
         self.participants: dict[int, tuple[str, ...]] = {b: tuple(p) for b, p in barriers.items()}
         if isinstance(drift, Mapping):
-            self.drift: dict[str, float] = {r: float(drift.get(r, 0.05)) for r in self.robots}
+            self.drift: dict[str, float] = {r: float(drift.get(r, DEFAULT_DRIFT)) for r in self.robots}
         else:
             self.drift = dict.fromkeys(self.robots, float(drift))
         self.wait_drift = wait_drift

@@ -7,7 +7,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from ccr.diagnostics import Diagnostic, SrcLoc
-from ccr.timeline.plan import Plan
+from ccr.schedule import Plan
 
 __all__ = ["BarrierWait", "barrier_waits", "format_summary"]
 

@@ -1,6 +1,6 @@
 """Export the timing model in TChecker's text format, for the open-source ``tck-reach``.
 
-``export_tchecker(plan, timeline, drift, conflicts, path)`` writes the network of
+``tchecker_text(model)`` writes the network of
 :func:`ccr.verify.uppaal.build_ta_model` (same locations, same integer bounds in 10 ms quanta):
 
 - one process per robot, clocks ``x_<robot>`` and the show clock ``T``;
@@ -18,19 +18,14 @@ conflict 3 cannot happen holds in the (slightly coarser, integer) model, ``true`
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ccr.fileio import write_atomic
-from ccr.verify.uppaal import TALocation, TAModel, ta_model_of
+from ccr.verify.uppaal import TALocation, TAModel
 
 if TYPE_CHECKING:
-    from ccr.timeline.plan import Plan
-    from ccr.timeline.timeline import Timeline
-    from ccr.verify.timing import Conflict
+    pass
 
-__all__ = ["export_tchecker", "tchecker_text"]
+__all__ = ["tchecker_text"]
 
 
 def tchecker_text(model: TAModel, name: str = "ccr_show") -> str:
@@ -111,15 +106,3 @@ def tchecker_text(model: TAModel, name: str = "ccr_show") -> str:
         out.append(f"sync:{ia}@c_{k}:{ib}@c_{k}:obs_{k}@c_{k}")
     return "\n".join(out) + "\n"
 
-
-def export_tchecker(
-    plan: Plan,
-    timeline: Timeline,
-    drift: float,
-    conflicts: Sequence[Conflict],
-    path: str | Path,
-) -> TAModel:
-    """Write the TChecker model of ``plan`` under ``drift`` with a label per conflict."""
-    model = ta_model_of(plan, timeline, drift, conflicts)
-    write_atomic(path, tchecker_text(model))
-    return model

@@ -1,6 +1,6 @@
 """Timing verification: where drift between barriers can make robots that miss each other meet.
 
-``analyze_timing(plan, timeline, drift, clearance) -> TimingReport``.  The method
+``analyze_timing(plan, drift, clearance) -> TimingReport``.  The method
 (``docs/verification.md``, "Timing"):
 
 1. Each robot's plan becomes a chain of *cells* (:class:`~ccr.verify.stn.TimingNetwork` steps):
@@ -35,9 +35,9 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from ccr.defaults import DEFAULT_CLEARANCE, DEFAULT_DRIFT
 from ccr.diagnostics import Diagnostic, SrcLoc, error
-from ccr.timeline.plan import Plan, RobotPlan, sample_times
-from ccr.timeline.timeline import Timeline
+from ccr.schedule import Plan, RobotPlan, sample_times
 from ccr.verify.footprint import footprint_corners, rect_separation, rect_signed_distance
 from ccr.verify.geometry import RobotMotion, find_episodes
 from ccr.verify.stn import PosSpan, Span, Step, TimingNetwork, Witness
@@ -185,11 +185,11 @@ def _drift_of(plan: Plan, drift: float) -> dict[str, float]:
     return out
 
 
-def _robot_steps(plan: Plan, timeline: Timeline, rp: RobotPlan) -> _RobotModel:
+def _robot_steps(plan: Plan, rp: RobotPlan) -> _RobotModel:
     """Chain steps of one robot: cells of its moves, exact waits, its barriers in order."""
     name = rp.name
     bars: dict[int, list[int]] = {}
-    for bar in timeline.barriers:
+    for bar in (pb.barrier for pb in plan.barriers):
         if name in bar.robots:
             bars.setdefault(bar.segments_before(name), []).append(bar.index)
     steps: list[Step] = []
@@ -218,12 +218,10 @@ def _robot_steps(plan: Plan, timeline: Timeline, rp: RobotPlan) -> _RobotModel:
     return model
 
 
-def build_network(plan: Plan, timeline: Timeline, drift: float = 0.05) -> tuple[TimingNetwork, dict[str, _RobotModel]]:
+def build_network(plan: Plan, drift: float = DEFAULT_DRIFT) -> tuple[TimingNetwork, dict[str, _RobotModel]]:
     """The timing network of a plan (cells, waits, barriers) and the per-robot models."""
-    models = {rp.name: _robot_steps(plan, timeline, rp) for rp in plan.robots}
+    models = {rp.name: _robot_steps(plan, rp) for rp in plan.robots}
     parts = {pb.barrier.index: tuple(pb.barrier.robots) for pb in plan.barriers}
-    for b in timeline.barriers:
-        parts.setdefault(b.index, tuple(b.robots))
     net = TimingNetwork({r: m.steps for r, m in models.items()}, parts, _drift_of(plan, drift))
     return net, models
 
@@ -753,13 +751,13 @@ def _line(src: SrcLoc | None) -> str:
     return str(src) if src is not None else "?"
 
 
-def analyze_timing(plan: Plan, timeline: Timeline, drift: float = 0.05, clearance: float = 0.0) -> TimingReport:
+def analyze_timing(plan: Plan, drift: float = DEFAULT_DRIFT, clearance: float = DEFAULT_CLEARANCE) -> TimingReport:
     """Find every ``drift-collision`` of the plan under ``drift`` and bound the show's times.
 
     Per-type drift (``RobotType.drift``) overrides ``drift`` for robots of that type.  The
     report's :meth:`~TimingReport.summary_lines` give the show-time bounds for ``--verify``.
     """
-    net, models = build_network(plan, timeline, drift)
+    net, models = build_network(plan, drift)
     for m in models.values():
         _sample_robot(m, net, plan.dt, clearance)
         _cut_pieces(m, net)
@@ -780,7 +778,7 @@ def analyze_timing(plan: Plan, timeline: Timeline, drift: float = 0.05, clearanc
         drift=drift,
         diagnostics=diags,
         conflicts=tuple(conflicts),
-        barrier_lines=_barrier_lines(net, timeline),
+        barrier_lines=_barrier_lines(net, plan),
         planned_finish=net.nominal.finish,
         stats={
             "pieces": float(sum(len(m.pieces) for m in models.values())),
@@ -964,9 +962,9 @@ def _diagnostic(c: Conflict, models: dict[str, _RobotModel], drift: float) -> Di
     return error("drift-collision", msg, src, (c.first, c.second), c.t_start, c.t_end)
 
 
-def _barrier_lines(net: TimingNetwork, timeline: Timeline) -> list[str]:
+def _barrier_lines(net: TimingNetwork, plan: Plan) -> list[str]:
     lines = []
-    by_index = {b.index: b for b in timeline.barriers}
+    by_index = {pb.barrier.index: pb.barrier for pb in plan.barriers}
     for b in net.order:
         bar = by_index.get(b)
         waits = [(net.max_wait(b, r), r) for r in net.participants[b]]

@@ -1,6 +1,6 @@
 """Export the timing model as an UPPAAL network of timed automata (XML) with its queries.
 
-``export_uppaal(plan, timeline, drift, conflicts, path)``.  The network (``docs/verification.md``,
+``uppaal_xml(build_ta_model(network, conflicts))``.  The network (``docs/verification.md``,
 "Timing"): one template per robot with a local clock ``x`` (reset on entering every location) and
 a global clock ``T`` that is never reset.
 
@@ -27,19 +27,16 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 from xml.sax.saxutils import escape
 
-from ccr.fileio import write_atomic
 from ccr.verify.stn import TimingNetwork
 
 if TYPE_CHECKING:
-    from ccr.timeline.plan import Plan
-    from ccr.timeline.timeline import Timeline
+    from ccr.schedule import Plan
     from ccr.verify.timing import Conflict
 
-__all__ = ["QUANTUM", "TAModel", "build_ta_model", "export_uppaal", "uppaal_xml"]
+__all__ = ["QUANTUM", "TAModel", "build_ta_model", "ta_model_of", "uppaal_xml"]
 
 #: Time quantum (s) of the exported integer clock bounds.
 QUANTUM = 0.01
@@ -264,22 +261,10 @@ def _entry_id(ident: str, locs: list[TALocation], k: int, ids: list[str]) -> str
     return ids[k]
 
 
-def export_uppaal(
-    plan: Plan,
-    timeline: Timeline,
-    drift: float,
-    conflicts: Sequence[Conflict],
-    path: str | Path,
-) -> TAModel:
-    """Write the UPPAAL model of ``plan`` under ``drift`` with one query per conflict."""
-    model = ta_model_of(plan, timeline, drift, conflicts)
-    write_atomic(path, uppaal_xml(model))
-    return model
 
-
-def ta_model_of(plan: Plan, timeline: Timeline, drift: float, conflicts: Sequence[Conflict]) -> TAModel:
+def ta_model_of(plan: Plan, drift: float, conflicts: Sequence[Conflict]) -> TAModel:
     """The timed-automaton network of ``plan`` under ``drift`` that both exporters write."""
     from ccr.verify.timing import build_network
 
-    net, _ = build_network(plan, timeline, drift)
+    net, _ = build_network(plan, drift)
     return build_ta_model(net, conflicts)

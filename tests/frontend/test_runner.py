@@ -8,7 +8,7 @@ import pytest
 
 from ccr.diagnostics import CCRError, ScriptError
 from ccr.frontend import run_source
-from ccr.timeline.ir import Instruction
+from ccr.ir import Instruction
 
 HEADER = "from ccr import *\nscene(width=10, depth=5)\n"
 

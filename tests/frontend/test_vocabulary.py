@@ -6,7 +6,7 @@ import pytest
 
 import ccr
 from ccr.frontend import run_source
-from ccr.timeline.ir import ArcSpec, Instruction, PoseSpec, Script, StraightSpec, Sync, WaitSpec
+from ccr.ir import ArcSpec, Instruction, PoseSpec, Script, StraightSpec, Sync, WaitSpec
 
 HEADER = "from ccr import *\nscene(width=10, depth=5)\n"
 
@@ -56,9 +56,9 @@ def test_path_options_and_control_strings() -> None:
         'moveTo(n, 1, 2, east, "!")\nmoveTo(n, 1, 2, east, smart)\n'
         'moveTo(n, 1, 2, east, "=", backward)\nmoveToBacking(n, 0, 1, north)\n'
     )
-    assert a.control == "!!" and isinstance(a.spec, PoseSpec) and a.spec.mode == "forward"
-    assert isinstance(b.spec, PoseSpec) and b.spec.mode == "smart" and b.control is None
-    assert isinstance(c.spec, PoseSpec) and c.spec.mode == "backward" and c.control == "=="
+    assert a.control.text == "!!" and isinstance(a.spec, PoseSpec) and a.spec.mode == "forward"
+    assert isinstance(b.spec, PoseSpec) and b.spec.mode == "smart" and b.control.text is None
+    assert isinstance(c.spec, PoseSpec) and c.spec.mode == "backward" and c.control.text == "=="
     assert isinstance(d.spec, PoseSpec) and d.spec.mode == "backward" and d.kind == "moveToBacking"
 
 

@@ -7,8 +7,7 @@ import math
 
 import numpy as np
 
-from ccr.optimize.path import Path
-from ccr.timeline.ir import Pose, PoseSpec, Segment, SpeedSettings
+from ccr.ir import Path, Pose, PoseSpec, Segment, SpeedSettings
 
 SPEED = SpeedSettings(max_speed=0.25, acceleration=0.3, deceleration=0.3)
 

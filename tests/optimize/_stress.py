@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from ccr.timeline.ir import Pose
+from ccr.ir import Pose
 
 #: Compass headings directors use.
 COMPASS = (0.0, 90.0, 180.0, 270.0)

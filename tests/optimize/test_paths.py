@@ -9,10 +9,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from ccr.ir import ArcSpec, Pose, Segment, StraightSpec
+from ccr.ir.robot_types import EV3, HUMAN
 from ccr.optimize.cache import PathCache
 from ccr.optimize.paths import curvature_limits, fit_path, sigma_max, warm_start
-from ccr.timeline.ir import ArcSpec, Pose, Segment, StraightSpec
-from ccr.timeline.robot_types import EV3, HUMAN
 from tests.optimize._pathcheck import SPEED, assert_feasible, end_errors, move_to
 from tests.optimize._stress import stress_moves
 
@@ -245,8 +245,8 @@ def test_full_stress_set_fits_without_fallback(mode: str) -> None:
 
 
 def test_empty_phases_are_dropped_only_where_harmless() -> None:
+    from ccr.ir import PathPiece as P
     from ccr.optimize.cc_fit import drop_empty_phases
-    from ccr.optimize.path import PathPiece as P
 
     # A trailing cusp without travel goes.
     assert drop_empty_phases((P(1, 0.5, 0.0, 0.0), P(-1, 1e-11, 0.0, 0.0))) == (P(1, 0.5, 0.0, 0.0),)

@@ -18,19 +18,28 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccr.optimize.control import SPEED_STEP, parse_control
-from ccr.optimize.motion import PROFILE_STEP, Profile
-from ccr.optimize.path import Path, PathPiece
+from ccr.defaults import CONTROL_PERIOD, PROFILE_STEP
+from ccr.ir import (
+    SPEED_STEP,
+    Path,
+    PathPiece,
+    Pose,
+    Profile,
+    RobotType,
+    Segment,
+    SpeedSettings,
+    StraightSpec,
+    WaitSpec,
+    parse_control,
+)
+from ccr.ir.robot_types import EV3, HUMAN
 from ccr.optimize.paths import sigma_max
 from ccr.optimize.profiles import (
-    CONTROL_PERIOD,
     joint_speed_limit,
     profile_chain,
     profile_segment,
     wheel_speed_limit,
 )
-from ccr.timeline.ir import Pose, RobotType, Segment, SpeedSettings, StraightSpec, WaitSpec
-from ccr.timeline.robot_types import EV3, HUMAN
 
 REL = 1e-6
 ABS = 1e-9
@@ -45,7 +54,7 @@ PROPS = settings(
 
 
 def _segment(control: str | None, speed: SpeedSettings, index: int = 0, kind: str = "move") -> Segment:
-    return Segment("nille", index, kind, None, Pose(0, 0, 0), Pose(0, 1, 0), StraightSpec(1.0, 1), speed, control)
+    return Segment("nille", index, kind, None, Pose(0, 0, 0), Pose(0, 1, 0), StraightSpec(1.0, 1), speed, parse_control(control))
 
 
 def _wait(index: int, duration: float) -> Segment:

@@ -10,8 +10,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from ccr.frontend import run_source
-from ccr.timeline.ir import ArcSpec, Pose, StraightSpec
-from ccr.timeline.lower import end_pose, lower
+from ccr.ir import ArcSpec, Pose, StraightSpec
+from ccr.timeline import lower
+from ccr.timeline.lower import end_pose
 
 HEADER = "from ccr import *\nscene(width=10, depth=5)\n"
 

@@ -16,18 +16,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import numpy as np
-
 from ccr.diagnostics import SrcLoc
-from ccr.optimize.motion import PROFILE_STEP, Motion, Profile
-from ccr.optimize.path import Path, PathPiece
-from ccr.timeline.ir import (
+from ccr.ir import (
     ArcSpec,
     Barrier,
     Color,
     ForbiddenArea,
     Gear,
+    Motion,
+    Path,
+    PathPiece,
     Pose,
+    Profile,
     RobotDecl,
     RobotType,
     Scene,
@@ -36,7 +36,8 @@ from ccr.timeline.ir import (
     StraightSpec,
     WaitSpec,
 )
-from ccr.timeline.plan import (
+from ccr.ir.robot_types import EV3
+from ccr.schedule import (
     Plan,
     PlannedBarrier,
     PlannedSegment,
@@ -45,7 +46,6 @@ from ccr.timeline.plan import (
     evaluate_robot,
     sample_times,
 )
-from ccr.timeline.robot_types import EV3
 
 Move = tuple[object, ...]
 RobotSpec = tuple[RobotDecl, tuple[PlannedSegment, ...]]
@@ -56,34 +56,15 @@ def profile(length: float, speed: float, accel: float | None) -> Profile:
     if length <= 0.0:
         return Profile.still(0.0)
     if accel is None:
-        duration = length / speed
-        n = max(2, math.ceil(duration / PROFILE_STEP) + 1)
-        t = np.linspace(0.0, duration, n)
-        return Profile(t, speed * t, np.full(n, speed), np.zeros(n))
+        return Profile(((length / speed, 0.0, 0.0),), speed, length)
     t_acc = speed / accel
     d_acc = 0.5 * accel * t_acc**2
     if 2 * d_acc > length:
         t_acc = math.sqrt(length / accel)
-        speed = accel * t_acc
         d_acc = length / 2
+        speed = accel * t_acc
     t_cruise = (length - 2 * d_acc) / speed
-    duration = 2 * t_acc + t_cruise
-    n = max(2, math.ceil(duration / PROFILE_STEP) + 1)
-    t = np.linspace(0.0, duration, n)
-    t_dec = t_acc + t_cruise
-    s = np.where(
-        t < t_acc,
-        0.5 * accel * t**2,
-        np.where(
-            t < t_dec,
-            d_acc + speed * (t - t_acc),
-            length - 0.5 * accel * np.maximum(duration - t, 0.0) ** 2,
-        ),
-    )
-    v = np.where(t < t_acc, accel * t, np.where(t < t_dec, speed, accel * (duration - t)))
-    a = np.where(t < t_acc, accel, np.where(t < t_dec, 0.0, -accel))
-    s[-1] = length
-    return Profile(t, s, np.maximum(v, 0.0), a)
+    return Profile(((t_acc, accel, 0.0), (t_cruise, 0.0, 0.0), (t_acc, -accel, 0.0)), 0.0, length)
 
 
 def robot(

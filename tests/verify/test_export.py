@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from ccr.compile import CompileResult, compile_file
-from ccr.verify.tchecker import export_tchecker
+from ccr.verify.tchecker import tchecker_text
 from ccr.verify.timing import analyze_timing
-from ccr.verify.uppaal import export_uppaal
+from ccr.verify.uppaal import ta_model_of, uppaal_xml
 
 HERE = Path(__file__).parent
 GOLDEN = HERE / "golden"
@@ -47,15 +47,17 @@ def _parse_tchecker(text: str) -> dict[str, list[list[str]]]:
 
 def _check_golden(name: str, text: str) -> None:
     path = GOLDEN / name
-    if os.environ.get("CCR_UPDATE_GOLDEN") or not path.exists():
+    if os.environ.get("CCR_UPDATE_GOLDEN"):
         path.write_text(text, encoding="utf-8")
+    # A missing golden is a failure, never a silent pass: write it on purpose with CCR_UPDATE_GOLDEN=1.
+    assert path.exists(), f"golden file {path} is missing; review the output and run with CCR_UPDATE_GOLDEN=1"
     assert text == path.read_text(encoding="utf-8")
 
 
 def test_uppaal_structure(cross_sync: CompileResult, tmp_path: Path) -> None:
-    rep = analyze_timing(cross_sync.plan, cross_sync.timeline, 0.05)
+    rep = analyze_timing(cross_sync.plan, 0.05)
     out = tmp_path / "model.xml"
-    export_uppaal(cross_sync.plan, cross_sync.timeline, 0.05, rep.conflicts, out)
+    out.write_text(uppaal_xml(ta_model_of(cross_sync.plan, 0.05, rep.conflicts)))
     text = out.read_text()
     assert "flat-1_2.dtd" in text
     root = ET.parse(out).getroot()
@@ -81,11 +83,12 @@ def test_uppaal_structure(cross_sync: CompileResult, tmp_path: Path) -> None:
 
 
 def test_conflict_queries_and_labels(cross: CompileResult, tmp_path: Path) -> None:
-    rep = analyze_timing(cross.plan, cross.timeline, 0.05)
+    rep = analyze_timing(cross.plan, 0.05)
     assert len(rep.conflicts) == 1
     xml_path, tck_path = tmp_path / "m.xml", tmp_path / "m.tck"
-    export_uppaal(cross.plan, cross.timeline, 0.05, rep.conflicts, xml_path)
-    export_tchecker(cross.plan, cross.timeline, 0.05, rep.conflicts, tck_path)
+    model = ta_model_of(cross.plan, 0.05, rep.conflicts)
+    xml_path.write_text(uppaal_xml(model))
+    tck_path.write_text(tchecker_text(model))
     formulas = [q.findtext("formula") or "" for q in ET.parse(xml_path).getroot().iter("query")]
     assert any(f.startswith("A[] not ((A.") and "A.x > 0 && B.x > 0" in f for f in formulas)
     decls = _parse_tchecker(tck_path.read_text())
@@ -96,7 +99,7 @@ def test_conflict_queries_and_labels(cross: CompileResult, tmp_path: Path) -> No
 
 def test_tchecker_structure(cross_sync: CompileResult, tmp_path: Path) -> None:
     out = tmp_path / "model.tck"
-    export_tchecker(cross_sync.plan, cross_sync.timeline, 0.05, (), out)
+    out.write_text(tchecker_text(ta_model_of(cross_sync.plan, 0.05, ())))
     text = out.read_text()
     decls = _parse_tchecker(text)
     assert decls["system"] == [["ccr_show"]]

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccr.timeline.ir import Scene
-from ccr.timeline.plan import Plan
-from ccr.timeline.robot_types import EV3, HUMAN
+from ccr.ir import Scene
+from ccr.ir.robot_types import EV3, HUMAN
+from ccr.schedule import Plan
 from ccr.verify.footprint import footprint_corners, rect_signed_distance
 from ccr.verify.geometry import check_geometry, swept_overlaps
 from tests.verify.plan_builder import area, make_plan, robot

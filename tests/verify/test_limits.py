@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from ccr.timeline.robot_types import EV3
+from ccr.ir.robot_types import EV3
 from ccr.verify.limits import check_limits
 from tests.verify.plan_builder import make_plan, robot
 

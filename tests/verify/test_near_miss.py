@@ -43,11 +43,11 @@ def near() -> CompileResult:
 
 
 def codes(result: CompileResult, drift: float = 0.05) -> list[str]:
-    return [d.code for d in verify(result, drift=drift).diagnostics]
+    return [d.code for d in verify(result.plan, drift=drift).diagnostics]
 
 
 def test_near_miss_is_a_drift_collision_at_five_percent(near: CompileResult) -> None:
-    rep = analyze_timing(near.plan, near.timeline, drift=0.05)
+    rep = analyze_timing(near.plan, drift=0.05)
     assert [d.code for d in rep.diagnostics] == ["drift-collision"]
     c = rep.conflicts[0]
     assert (c.first, c.second) == ("A", "B")
@@ -64,7 +64,7 @@ def test_near_miss_reported_by_verify_and_not_by_geometry(near: CompileResult) -
 
 
 def test_no_drift_collision_without_drift(near: CompileResult) -> None:
-    assert analyze_timing(near.plan, near.timeline, drift=0.0).diagnostics == []
+    assert analyze_timing(near.plan, drift=0.0).diagnostics == []
     assert codes(near, drift=0.0) == []
 
 
@@ -76,7 +76,7 @@ def test_nominal_collision_is_only_a_collision() -> None:
 
 
 def test_suggested_synchronize_removes_the_finding(near: CompileResult) -> None:
-    rep = analyze_timing(near.plan, near.timeline, drift=0.05)
+    rep = analyze_timing(near.plan, drift=0.05)
     m = re.search(r"add synchronize\(A, B\) after line (\d+)", rep.diagnostics[0].message)
     assert m is not None and "move" not in rep.diagnostics[0].message[m.end() :]
     line = int(m.group(1))

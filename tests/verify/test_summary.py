@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from ccr.diagnostics import error, warning
-from ccr.timeline.robot_types import HUMAN
+from ccr.ir.robot_types import HUMAN
 from ccr.verify.summary import barrier_waits, format_summary
 from tests.verify.plan_builder import barrier, make_plan, robot
 

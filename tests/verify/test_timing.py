@@ -25,7 +25,7 @@ def cross_sync() -> CompileResult:
 
 
 def test_drift_collision_at_five_percent(cross: CompileResult) -> None:
-    rep = analyze_timing(cross.plan, cross.timeline, drift=0.05)
+    rep = analyze_timing(cross.plan, drift=0.05)
     assert len(rep.diagnostics) == 1
     d = rep.diagnostics[0]
     assert d.code == "drift-collision" and d.severity == "error"
@@ -41,11 +41,11 @@ def test_drift_collision_at_five_percent(cross: CompileResult) -> None:
 
 
 def test_no_drift_collision_at_one_percent(cross: CompileResult) -> None:
-    assert analyze_timing(cross.plan, cross.timeline, drift=0.01).diagnostics == []
+    assert analyze_timing(cross.plan, drift=0.01).diagnostics == []
 
 
 def test_synchronize_before_the_crossing_rules_it_out(cross_sync: CompileResult) -> None:
-    rep = analyze_timing(cross_sync.plan, cross_sync.timeline, drift=0.05)
+    rep = analyze_timing(cross_sync.plan, drift=0.05)
     assert rep.diagnostics == []
     lines = rep.summary_lines()
     assert lines[0].startswith("timing (drift 5.0%): the show ends between")
@@ -53,7 +53,7 @@ def test_synchronize_before_the_crossing_rules_it_out(cross_sync: CompileResult)
 
 
 def test_nominal_times_match_the_plan(cross_sync: CompileResult) -> None:
-    rep = analyze_timing(cross_sync.plan, cross_sync.timeline, drift=0.05)
+    rep = analyze_timing(cross_sync.plan, drift=0.05)
     net = rep.network
     for pb in cross_sync.plan.barriers:
         assert net.nominal.release[pb.barrier.index] == pytest.approx(pb.t, abs=1e-6)

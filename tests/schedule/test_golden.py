@@ -6,8 +6,8 @@ numbers change only when the format, the speed profiles or scheduling change.
 
 When this test fails after an intended change, regenerate and review:
 
-    CCR_UPDATE_GOLDEN=1 python -m pytest tests/timeline/test_golden.py
-    git diff tests/timeline/golden/
+    CCR_UPDATE_GOLDEN=1 python -m pytest tests/schedule/test_golden.py
+    git diff tests/schedule/golden/
 
 Review the diff before committing it: keys added or removed are a format change (update
 ``docs/plan-format.md`` and the schema, and decide on the version per its Versioning section);
@@ -104,8 +104,8 @@ def test_golden_plan(monkeypatch: pytest.MonkeyPatch) -> None:
     shown = "\n".join(diffs[:25]) + (f"\n... and {len(diffs) - 25} more" if len(diffs) > 25 else "")
     assert not diffs, (
         f"plan of {SCRIPT.name} differs from {GOLDEN.name} in {len(diffs)} place(s):\n{shown}\n"
-        "If the change is intended: CCR_UPDATE_GOLDEN=1 python -m pytest tests/timeline/test_golden.py, "
-        "then review git diff tests/timeline/golden/"
+        "If the change is intended: CCR_UPDATE_GOLDEN=1 python -m pytest tests/schedule/test_golden.py, "
+        "then review git diff tests/schedule/golden/"
     )
 
 

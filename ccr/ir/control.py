@@ -147,13 +147,3 @@ def parse_control(control: str | None) -> ControlPlan:
     start: StartMode = "hard" if text[0] == "!" else "carry" if text[0] == "=" else "normal"
     end: EndMode = "hard" if text[-1] == "!" else "handover" if text[-1] == "=" else "normal"
     return ControlPlan(text, start, end, tuple(kinds))
-
-
-def starts_with_carry(control: str | None) -> bool:
-    """True when the move asks to start at the previous move's speed (a leading ``=``)."""
-    return parse_control(control).start == "carry"
-
-
-def ends_with_handover(control: str | None) -> bool:
-    """True when the move asks to end without decelerating (a trailing ``=``)."""
-    return parse_control(control).end == "handover"

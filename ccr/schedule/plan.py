@@ -13,15 +13,23 @@ from typing import Any
 
 import numpy as np
 
-from ccr.diagnostics import Diagnostic
-from ccr.optimize.motion import Motion
-from ccr.optimize.path import FloatArray
-from ccr.timeline.ir import Barrier, Pose, RobotDecl, Scene, Segment
+from ccr.diagnostics import Diagnostic, SrcLoc
+from ccr.ir import (
+    ArcSpec,
+    Barrier,
+    FloatArray,
+    Motion,
+    Pose,
+    PoseSpec,
+    RobotDecl,
+    Scene,
+    Segment,
+    SegmentSpec,
+    StraightSpec,
+)
 
 PLAN_FORMAT = "ccr-plan"
 PLAN_VERSION = 1
-#: The EV3 control period: plan samples are uniform at this step unless told otherwise.
-DEFAULT_DT = 0.02
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,11 +142,13 @@ class Plan:
                         "y1": a.y1,
                         "x2": a.x2,
                         "y2": a.y2,
+                        "src": _src(a.src),
                     }
                     for a in scene.forbidden_areas
                 ],
+                "src": _src(scene.src),
                 "reference_points": [
-                    {"color": p.color.to_json(), "x": p.x, "y": p.y}
+                    {"color": p.color.to_json(), "x": p.x, "y": p.y, "src": _src(p.src)}
                     for p in scene.reference_points
                 ],
             },
@@ -149,9 +159,11 @@ class Plan:
                     "src": _src(pb.barrier.src),
                     "t": _r(pb.t),
                     "arrivals": {name: _r(t) for name, t in pb.arrivals},
+                    "segments_before": dict(pb.barrier.after),
                 }
                 for pb in self.barriers
             ],
+            "diagnostics": [d.to_json() for d in self.diagnostics],
         }
 
     def dumps(self) -> str:
@@ -169,10 +181,8 @@ def _arr(values: FloatArray, digits: int = 6) -> list[float]:
     return [0.0 if v == 0.0 else v for v in np.round(values, digits).tolist()]
 
 
-def _src(src: object) -> dict[str, Any] | None:
-    if src is None:
-        return None
-    return {"file": src.file, "line": src.line}  # type: ignore[attr-defined]
+def _src(src: SrcLoc | None) -> dict[str, Any] | None:
+    return None if src is None else src.to_json()
 
 
 def _heading(values: FloatArray, digits: int) -> FloatArray:
@@ -191,6 +201,8 @@ def _robot_json(rp: RobotPlan) -> dict[str, Any]:
         "color": rp.decl.color.to_json(),
         "initial_pose": _pose(rp.decl.initial_pose),
         "type": rp.decl.type.to_json(),
+        "src": _src(rp.decl.src),
+        "initial_src": _src(rp.decl.initial_src),
         "segments": [
             {
                 "kind": ps.segment.kind,
@@ -200,8 +212,9 @@ def _robot_json(rp: RobotPlan) -> dict[str, Any]:
                 "start_pose": _pose(ps.segment.start_pose),
                 "end_pose": _pose(ps.segment.end_pose),
                 "direction": ps.segment.direction,
-                "control": ps.segment.control,
+                "control": ps.segment.control.text,
                 "length": _r(ps.motion.path.length if ps.motion.path else 0.0),
+                "motion": _motion_json(ps),
             }
             for ps in rp.segments
         ],
@@ -216,6 +229,46 @@ def _robot_json(rp: RobotPlan) -> dict[str, Any]:
             "wheel_left": _arr(s.wheel_left, 3),
             "wheel_right": _arr(s.wheel_right, 3),
         },
+    }
+
+
+def _exact_pose(p: Pose) -> dict[str, float]:
+    return {"x": p.x, "y": p.y, "heading": p.heading}
+
+
+def _spec_json(spec: SegmentSpec) -> dict[str, Any]:
+    if isinstance(spec, StraightSpec):
+        return {"type": "straight", "distance": spec.distance, "gear": spec.gear}
+    if isinstance(spec, ArcSpec):
+        return {"type": "arc", "radius": spec.radius, "angle": spec.angle, "side": spec.side, "gear": spec.gear}
+    if isinstance(spec, PoseSpec):
+        return {"type": "pose", "target": _exact_pose(spec.target), "mode": spec.mode}
+    return {"type": "wait", "duration": spec.duration}
+
+
+def _motion_json(ps: PlannedSegment) -> dict[str, Any]:
+    """The exact motion (full float precision): what :func:`ccr.schedule.load_plan` rebuilds."""
+    motion = ps.motion
+    seg = motion.segment
+    path = motion.path
+    return {
+        "t_start": ps.t_start,
+        "t_end": ps.t_end,
+        "start": _exact_pose(seg.start_pose),
+        "end": _exact_pose(seg.end_pose),
+        "spec": _spec_json(seg.spec),
+        "speed": {
+            "max_speed": seg.speed.max_speed,
+            "acceleration": seg.speed.acceleration,
+            "deceleration": seg.speed.deceleration,
+        },
+        "path": None
+        if path is None
+        else {
+            "start": _exact_pose(path.start),
+            "pieces": [[p.gear, p.length, p.k_start, p.k_end] for p in path.pieces],
+        },
+        "profile": motion.profile.to_json(),
     }
 
 

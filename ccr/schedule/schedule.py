@@ -11,10 +11,10 @@ from collections.abc import Mapping, Sequence
 
 import networkx as nx
 
+from ccr.defaults import DEFAULT_DT
 from ccr.diagnostics import Diagnostic
-from ccr.optimize.motion import Motion
-from ccr.timeline.plan import (
-    DEFAULT_DT,
+from ccr.ir import Motion
+from ccr.schedule.plan import (
     Plan,
     PlannedBarrier,
     PlannedSegment,
@@ -22,7 +22,7 @@ from ccr.timeline.plan import (
     evaluate_robot,
     sample_times,
 )
-from ccr.timeline.timeline import Timeline
+from ccr.timeline import Timeline
 
 Motions = Mapping[str, Sequence[Motion]]
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from ccr.diagnostics import Diagnostic, SrcLoc
+from ccr.ir.control import UNSHAPED, ControlPlan
 
 Gear = Literal[1, -1]
 PathMode = Literal["forward", "backward", "smart"]
@@ -248,8 +249,9 @@ SegmentSpec = StraightSpec | ArcSpec | PoseSpec | WaitSpec
 class Segment:
     """One instruction of one robot, with its exact start and end poses.
 
-    ``index`` counts the robot's segments from 0.  ``control`` is the normalised control string
-    (``"!"`` already expanded to ``"!!"``) or ``None`` for an unshaped move.
+    ``index`` counts the robot's segments from 0.  ``control`` is the parsed control string
+    (:data:`~ccr.ir.control.UNSHAPED` for a move without one; ``control.text`` is the normalised
+    string, ``"!"`` already expanded to ``"!!"``).
     """
 
     robot: str
@@ -260,7 +262,7 @@ class Segment:
     end_pose: Pose
     spec: SegmentSpec
     speed: SpeedSettings
-    control: str | None = None
+    control: ControlPlan = UNSHAPED
 
     @property
     def is_wait(self) -> bool:
@@ -323,7 +325,7 @@ class Instruction:
     spec: SegmentSpec
     src: SrcLoc | None
     speed: SpeedSettings
-    control: str | None = None
+    control: ControlPlan = UNSHAPED
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,7 +13,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
-from ccr.timeline.ir import Footprint, RobotType
+from ccr.ir.core import Footprint, RobotType
 
 #: The reference's robots: LEGO EV3 differential drives on 56 mm education-set tyres, limited by
 #: design to car-like curvature (they "only turn left or right within a certain limited angle").

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ccr.timeline.ir import Gear, Pose
+from ccr.ir.core import Gear, Pose
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -18,13 +18,13 @@ import pytest
 jsonschema = pytest.importorskip("jsonschema")
 
 from ccr.compile import compile_file  # noqa: E402
-from ccr.timeline.plan import PLAN_VERSION  # noqa: E402
+from ccr.schedule import PLAN_VERSION  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SCHEMA_PATH = ROOT / "ccr" / "schemas" / "plan.schema.json"
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 #: Every script whose plan must validate: the examples and the golden test's show.
-SCRIPTS = [*EXAMPLES, ROOT / "tests" / "timeline" / "golden" / "tiny_show.py"]
+SCRIPTS = [*EXAMPLES, ROOT / "tests" / "schedule" / "golden" / "tiny_show.py"]
 SAMPLE_KEYS = ("t", "x", "y", "heading", "v", "omega", "curvature", "wheel_left", "wheel_right")
 
 

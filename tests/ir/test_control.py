@@ -6,13 +6,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from ccr.optimize.control import (
+from ccr.ir import (
     UNSHAPED,
     ControlPlan,
-    ends_with_handover,
     normalize_control,
     parse_control,
-    starts_with_carry,
 )
 
 control_text = st.text(alphabet="+-_!=x. ", min_size=1, max_size=30)
@@ -46,8 +44,8 @@ def test_reference_examples() -> None:
     assert flee.end == "hard" and flee.levels[-1] == 5
     chain = parse_control("=")
     assert chain.start == "carry" and chain.end == "handover" and chain.shapeless
-    assert starts_with_carry("=") and ends_with_handover("=")
-    assert not starts_with_carry("+=") and ends_with_handover("+=")
+    assert parse_control("=").start == "carry" and parse_control("=").end == "handover"
+    assert parse_control("+=").start == "normal" and parse_control("+=").end == "handover"
 
 
 def test_unshaped() -> None:

@@ -1,0 +1,391 @@
+"""Reading ``plan.json`` back into a :class:`~ccr.schedule.plan.Plan`.
+
+``plan.json`` carries every segment's exact motion (spec, speed settings, path pieces and profile
+pieces in full float precision), so the loaded plan drives and verifies like the compiled one: a
+technician who receives only the plan can run ``ccr verify plan.json`` or any target on it.
+Samples are re-evaluated from the motions rather than read back (the file's are rounded).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path as FilePath
+from typing import Any, TypeVar, cast
+
+from ccr.diagnostics import Diagnostic, SrcLoc
+from ccr.ir import (
+    ArcSpec,
+    Barrier,
+    Color,
+    Footprint,
+    ForbiddenArea,
+    Gear,
+    Motion,
+    Path,
+    PathPiece,
+    Pose,
+    PoseSpec,
+    Profile,
+    ReferencePoint,
+    RobotDecl,
+    RobotType,
+    Scene,
+    Segment,
+    SegmentSpec,
+    SpeedSettings,
+    StraightSpec,
+    WaitSpec,
+    parse_control,
+)
+from ccr.schedule.plan import (
+    PLAN_FORMAT,
+    PLAN_VERSION,
+    Plan,
+    PlannedBarrier,
+    PlannedSegment,
+    RobotPlan,
+    evaluate_robot,
+    sample_times,
+)
+
+__all__ = ["PlanFileError", "load_plan", "plan_from_json"]
+
+T = TypeVar("T")
+
+
+class PlanFileError(ValueError):
+    """A file that is not a plan this CCR can read; the message says where and what to do."""
+
+
+def load_plan(path: str | os.PathLike[str]) -> Plan:
+    """The plan in the ``plan.json`` file at ``path``; :class:`PlanFileError` if it is not one."""
+    where = str(path)
+    try:
+        text = FilePath(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PlanFileError(f"{where}: no such file") from None
+    except IsADirectoryError:
+        raise PlanFileError(f"{where}: is a folder; give the plan.json inside it") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise PlanFileError(f"{where}: cannot read it ({exc})") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PlanFileError(f"{where}:{exc.lineno}: not JSON ({exc.msg}); is this a plan.json?") from None
+    return plan_from_json(data, where)
+
+
+def plan_from_json(data: object, where: str = "plan.json") -> Plan:
+    """The plan of a parsed ``plan.json`` document."""
+    reader = _Reader(where)
+    return reader.plan(data)
+
+
+class _Reader:
+    """Walks the document, naming the place of the first thing that is wrong."""
+
+    def __init__(self, where: str) -> None:
+        self.where = where
+        self.at: list[str] = []
+
+    def fail(self, what: str) -> PlanFileError:
+        place = ".".join(self.at) or "top level"
+        return PlanFileError(
+            f"{self.where}: {place}: {what}; recompile the script with `ccr compile` to get a valid plan"
+        )
+
+    def get(self, obj: object, key: str, kind: Callable[[Any], T]) -> T:
+        if not isinstance(obj, dict):
+            raise self.fail(f"expected an object with {key!r}")
+        if key not in obj:
+            raise self.fail(f"missing {key!r}")
+        self.at.append(key)
+        try:
+            return kind(obj[key])
+        finally:
+            self.at.pop()
+
+    def num(self, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.fail(f"expected a finite number, not {value!r}")
+        return float(value)
+
+    def text(self, value: Any) -> str:
+        if not isinstance(value, str):
+            raise self.fail(f"expected text, not {value!r}")
+        return value
+
+    def items(self, value: Any) -> list[Any]:
+        if not isinstance(value, list):
+            raise self.fail(f"expected a list, not {type(value).__name__}")
+        return value
+
+    def src(self, value: Any) -> SrcLoc | None:
+        if value is None:
+            return None
+        return SrcLoc(self.get(value, "file", self.text), int(self.get(value, "line", self.num)))
+
+    def opt_src(self, obj: dict[str, Any], key: str) -> SrcLoc | None:
+        return self.get(obj, key, self.src) if key in obj else None
+
+    def color(self, value: Any) -> Color:
+        parts = self.items(value)
+        if len(parts) != 3:
+            raise self.fail("a colour is [r, g, b]")
+        r, g, b = (int(self.num(c)) for c in parts)
+        return Color(r, g, b)
+
+    def pose(self, value: Any) -> Pose:
+        return Pose(
+            self.get(value, "x", self.num), self.get(value, "y", self.num), self.get(value, "heading", self.num)
+        )
+
+    def plan(self, data: object) -> Plan:
+        if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
+            raise PlanFileError(
+                f'{self.where}: not a CCR plan (no "format": "{PLAN_FORMAT}"); '
+                "give a plan.json written by `ccr compile`"
+            )
+        version = data.get("version")
+        if version != PLAN_VERSION:
+            raise PlanFileError(
+                f"{self.where}: plan format version {version!r}, but this CCR reads version {PLAN_VERSION}; "
+                "recompile the script with this CCR"
+            )
+        dt = self.get(data, "dt", self.num)
+        duration = self.get(data, "duration", self.num)
+        if dt <= 0 or duration < 0:
+            raise self.fail("dt must be positive and duration not negative")
+        scene = self.get(data, "scene", self.scene)
+        robots_json = self.get(data, "robots", self.items)
+        barriers_json = self.get(data, "barriers", self.items)
+        barriers = [self.barrier(i, b) for i, b in enumerate(barriers_json)]
+        self.at.append("robots")
+        robots: list[RobotPlan] = []
+        times = sample_times(duration, dt)
+        for i, rj in enumerate(robots_json):
+            self.at.append(str(i))
+            decl, segments = self.robot(rj)
+            robots.append(RobotPlan(decl, segments, evaluate_robot(decl, segments, times)))
+            self.at.pop()
+        self.at.pop()
+        names = [rp.name for rp in robots]
+        if len(set(names)) != len(names):
+            raise self.fail("two robots share a name")
+        for pb in barriers:
+            unknown = set(pb.barrier.robots) - set(names)
+            if unknown:
+                raise self.fail(f"barrier names unknown robot(s) {', '.join(sorted(unknown))}")
+        diagnostics = tuple(self.diagnostic(d) for d in data.get("diagnostics", []))
+        return Plan(
+            source=self.get(data, "source", self.text),
+            dt=dt,
+            duration=duration,
+            scene=scene,
+            robots=tuple(robots),
+            barriers=tuple(barriers),
+            diagnostics=diagnostics,
+        )
+
+    def scene(self, value: Any) -> Scene:
+        areas = tuple(
+            ForbiddenArea(
+                self.get(a, "name", self.text),
+                self.get(a, "color", self.color),
+                self.get(a, "x1", self.num),
+                self.get(a, "y1", self.num),
+                self.get(a, "x2", self.num),
+                self.get(a, "y2", self.num),
+                self.opt_src(a, "src"),
+            )
+            for a in self.get(value, "forbidden_areas", self.items)
+        )
+        points = tuple(
+            ReferencePoint(
+                self.get(p, "color", self.color),
+                self.get(p, "x", self.num),
+                self.get(p, "y", self.num),
+                self.opt_src(p, "src"),
+            )
+            for p in self.get(value, "reference_points", self.items)
+        )
+        width, depth = self.get(value, "width", self.num), self.get(value, "depth", self.num)
+        if width <= 0 or depth <= 0:
+            raise self.fail("the scene needs a positive width and depth")
+        return Scene(width, depth, bool(self.get(value, "grid", bool)), areas, points, self.opt_src(value, "src"))
+
+    def robot_type(self, value: Any) -> RobotType:
+        from ccr.ir.robot_types import validate_robot_type
+
+        fp = self.get(value, "footprint", dict)
+        drift = value.get("drift") if isinstance(value, dict) else None
+        rtype = RobotType(
+            name=self.get(value, "name", self.text),
+            wheel_diameter=self.get(value, "wheel_diameter", self.num),
+            track_width=self.get(value, "track_width", self.num),
+            min_turn_radius=self.get(value, "min_turn_radius", self.num),
+            max_wheel_speed=self.get(value, "max_wheel_speed", self.num),
+            max_wheel_acceleration=self.get(value, "max_wheel_acceleration", self.num),
+            max_jerk=self.get(value, "max_jerk", self.num),
+            std_speed=self.get(value, "std_speed", self.num),
+            std_acceleration=self.get(value, "std_acceleration", self.num),
+            std_deceleration=self.get(value, "std_deceleration", self.num),
+            footprint=Footprint(
+                self.get(fp, "length", self.num), self.get(fp, "width", self.num), self.get(fp, "offset", self.num)
+            ),
+            simulated_only=bool(value.get("simulated_only", False)),
+            drift=None if drift is None else self.num(drift),
+        )
+        try:
+            validate_robot_type(rtype)
+        except ValueError as exc:
+            raise self.fail(str(exc)) from None
+        return rtype
+
+    def robot(self, value: Any) -> tuple[RobotDecl, tuple[PlannedSegment, ...]]:
+        name = self.get(value, "name", self.text)
+        decl = RobotDecl(
+            name,
+            self.get(value, "color", self.color),
+            self.get(value, "type", self.robot_type),
+            self.get(value, "initial_pose", self.pose),
+            self.opt_src(value, "src"),
+            self.opt_src(value, "initial_src"),
+        )
+        self.at.append("segments")
+        segments: list[PlannedSegment] = []
+        for i, sj in enumerate(self.get(value, "segments", self.items)):
+            self.at.append(str(i))
+            segments.append(self.segment(name, i, sj))
+            self.at.pop()
+        self.at.pop()
+        return decl, tuple(segments)
+
+    def segment(self, robot: str, index: int, value: Any) -> PlannedSegment:
+        if not isinstance(value, dict) or "motion" not in value:
+            raise self.fail("segment without its exact motion (written by CCR before plans could be loaded)")
+        mj = self.get(value, "motion", dict)
+        spec = self.get(mj, "spec", self.spec)
+        sp = self.get(mj, "speed", dict)
+        speed = SpeedSettings(
+            self.get(sp, "max_speed", self.num),
+            self.get(sp, "acceleration", self.num),
+            self.get(sp, "deceleration", self.num),
+        )
+        control_text = value.get("control")
+        try:
+            control = parse_control(control_text)
+        except ValueError as exc:
+            raise self.fail(str(exc)) from None
+        path = self.get(mj, "path", self.path)
+        profile = self.get(mj, "profile", self.profile)
+        # The exact, unwrapped poses (the segment's own are folded and rounded for reading).
+        start = self.get(mj, "start", self.pose)
+        end = self.get(mj, "end", self.pose)
+        seg = Segment(
+            robot,
+            index,
+            self.get(value, "kind", self.text),
+            self.get(value, "src", self.src),
+            start,
+            end,
+            spec,
+            speed,
+            control,
+        )
+        t_start, t_end = self.get(mj, "t_start", self.num), self.get(mj, "t_end", self.num)
+        if t_end < t_start:
+            raise self.fail("t_end before t_start")
+        return PlannedSegment(seg, Motion(seg, path, profile), t_start, t_end)
+
+    def spec(self, value: Any) -> SegmentSpec:
+        kind = self.get(value, "type", self.text)
+        if kind == "straight":
+            return StraightSpec(self.get(value, "distance", self.num), self.gear(self.get(value, "gear", self.num)))
+        if kind == "arc":
+            side = self.get(value, "side", self.text)
+            if side not in ("left", "right"):
+                raise self.fail(f"arc side must be left or right, not {side!r}")
+            return ArcSpec(
+                self.get(value, "radius", self.num),
+                self.get(value, "angle", self.num),
+                cast("Any", side),
+                self.gear(self.get(value, "gear", self.num)),
+            )
+        if kind == "pose":
+            mode = self.get(value, "mode", self.text)
+            if mode not in ("forward", "backward", "smart"):
+                raise self.fail(f"unknown path mode {mode!r}")
+            return PoseSpec(self.get(value, "target", self.pose), cast("Any", mode))
+        if kind == "wait":
+            return WaitSpec(self.get(value, "duration", self.num))
+        raise self.fail(f"unknown instruction spec {kind!r}")
+
+    def gear(self, value: float) -> Gear:
+        if value == 1:
+            return 1
+        if value == -1:
+            return -1
+        raise self.fail(f"a gear is 1 or -1, not {value!r}")
+
+    def path(self, value: Any) -> Path | None:
+        if value is None:
+            return None
+        start = self.get(value, "start", self.pose)
+        pieces = []
+        for raw in self.get(value, "pieces", self.items):
+            part = self.items(raw)
+            if len(part) != 4:
+                raise self.fail("a path piece is [gear, length, k_start, k_end]")
+            gear, length, k0, k1 = (self.num(x) for x in part)
+            if length < 0:
+                raise self.fail("a path piece has a negative length")
+            pieces.append(PathPiece(self.gear(gear), length, k0, k1))
+        return Path(start, tuple(pieces))
+
+    def profile(self, value: Any) -> Profile:
+        pieces = []
+        for raw in self.get(value, "pieces", self.items):
+            part = self.items(raw)
+            if len(part) != 3:
+                raise self.fail("a profile piece is [duration, acceleration, jerk]")
+            d, a0, j = (self.num(x) for x in part)
+            if d < 0:
+                raise self.fail("a profile piece has a negative duration")
+            pieces.append((d, a0, j))
+        v0, length = self.get(value, "v0", self.num), self.get(value, "length", self.num)
+        if v0 < 0 or length < 0:
+            raise self.fail("a profile starts at a negative speed or has a negative length")
+        return Profile(tuple(pieces), v0, length)
+
+    def barrier(self, index: int, value: Any) -> PlannedBarrier:
+        self.at.append(f"barriers.{index}")
+        try:
+            robots = tuple(self.text(r) for r in self.get(value, "robots", self.items))
+            before = self.get(value, "segments_before", dict)
+            after = tuple((r, int(self.num(before[r]))) for r in robots if r in before)
+            if len(after) != len(robots):
+                raise self.fail("segments_before must name every participant")
+            arrivals_json = self.get(value, "arrivals", dict)
+            arrivals = tuple((r, self.num(arrivals_json[r])) for r in robots if r in arrivals_json)
+            barrier = Barrier(index, robots, self.get(value, "src", self.src), after)
+            return PlannedBarrier(barrier, self.get(value, "t", self.num), arrivals)
+        finally:
+            self.at.pop()
+
+    def diagnostic(self, value: Any) -> Diagnostic:
+        try:
+            return Diagnostic(
+                severity=cast("Any", self.get(value, "severity", self.text)),
+                code=self.get(value, "code", self.text),
+                message=self.get(value, "message", self.text),
+                robots=tuple(value.get("robots", ())),
+                t_start=value.get("t_start"),
+                t_end=value.get("t_end"),
+                src=tuple(s for s in (self.src(x) for x in value.get("src", ())) if s is not None),
+            )
+        except ValueError as exc:
+            raise self.fail(str(exc)) from None
