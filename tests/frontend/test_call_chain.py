@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ccr.frontend import run_source
-from ccr.timeline.ir import Instruction, Sync
+from ccr.ir import Instruction, Sync
 
 SCRIPT = """\
 from ccr import *

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ccr.diagnostics import SrcLoc
-from ccr.timeline.plan import Plan
+from ccr.schedule import Plan
 
 #: What every annotation starts with (after two spaces): a stopwatch, unlikely in a user's comment.
 MARK = "# ⏱ "

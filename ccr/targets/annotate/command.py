@@ -73,20 +73,17 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _annotated(script: Path, source: str, args: argparse.Namespace, annotate: Any) -> str:
-    from ccr.compile import compile_script
+    from ccr.compile import compile_file
     from ccr.diagnostics import error
-    from ccr.frontend.runner import run_script, run_source
-    from ccr.optimize.cache import PathCache
+    from ccr.frontend.runner import run_source
 
-    recorded = run_script(script)
-    cache = None if args.no_cache else PathCache(DEFAULT_CACHE)
-    plan = compile_script(recorded, cache=cache).plan
-    for d in plan.diagnostics:
+    result = compile_file(script, cache_dir=None if args.no_cache else DEFAULT_CACHE)
+    for d in result.plan.diagnostics:
         print(d.format(), file=sys.stderr)
-    text: str = annotate(source, plan, str(script))
+    text: str = annotate(source, result.plan, str(script))
     # The promise: the annotated script records the very same show. Running the frontend again
     # is cheap (no path fitting) and catches an annotation that changed the program.
-    if run_source(text, str(script)) != recorded:
+    if run_source(text, str(script)) != result.script:
         raise CCRError(
             error(
                 "internal-error",
@@ -94,4 +91,4 @@ def _annotated(script: Path, source: str, args: argparse.Namespace, annotate: An
                 "(this is a bug in CCR, please report it with the script)",
             )
         )
-    return str(text)
+    return text

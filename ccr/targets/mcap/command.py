@@ -8,10 +8,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from ccr.diagnostics import CCRError, Diagnostic
+from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 2, 3
+#: The path-fit cache that ``ccr compile`` fills with its default ``--out``: reusing it makes an
+#: export right after a compile cost no fitting.
+DEFAULT_CACHE = Path("out") / ".ccr-cache"
 
 
 def add_parser(subparsers: Any) -> None:
@@ -36,10 +39,7 @@ def add_parser(subparsers: Any) -> None:
         metavar="FILE",
         help="also write a recording of a run (executed.json: plan.json's sample format) under /executed/...",
     )
-    mcap.add_argument(
-        "--report", metavar="FILE", help="log the diagnostics of a `ccr compile --report FILE` run (for a plan.json)"
-    )
-    mcap.add_argument("--verify", action="store_true", help="verify the script first and log what it finds")
+    mcap.add_argument("--verify", action="store_true", help="verify the plan first and log what it finds too")
     mcap.add_argument(
         "--start",
         metavar="ISO",
@@ -61,33 +61,26 @@ def layout_path(output: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``ccr export mcap``; returns the exit code."""
+    from ccr.compile import plan_of
     from ccr.targets.mcap.layout import layout_text
-    from ccr.targets.mcap.show import (
-        ShowInputError,
-        diagnostics_from_report,
-        read_json,
-        show_from_plan,
-        with_executed,
-        with_logs,
-    )
+    from ccr.targets.mcap.show import ShowInputError, read_json, show_of, with_executed
     from ccr.targets.mcap.writer import write_mcap
 
     output = Path(args.output)
     try:
         start_ns = _start_ns(args.start) if args.start else 0
-        source = Path(args.input)
-        if source.suffix == ".json":
-            if args.verify:
-                raise ShowInputError("--verify needs the script: give show.py instead of its plan.json")
-            doc = read_json(source, "plan")
-            show = show_from_plan(doc, origin=str(source))
-        else:
-            plan_doc, diagnostics = _compile(source, args)
-            show = show_from_plan(plan_doc, diagnostics, origin=str(source))
-        if args.report:
-            show = with_logs(show, diagnostics_from_report(read_json(args.report, "report"), args.report))
-        if args.executed:
-            show = with_executed(show, read_json(args.executed, "recording"), args.executed)
+        plan = plan_of(args.input, cache_dir=None if args.no_cache else DEFAULT_CACHE)
+        diagnostics = list(plan.diagnostics)
+        if args.verify:
+            from ccr.verify import verify
+
+            diagnostics.extend(verify(plan).diagnostics)
+        for d in diagnostics:
+            print(d.format(), file=sys.stderr)
+        executed = read_json(args.executed, "recording") if args.executed else None
+        show = show_of(plan, diagnostics)
+        if executed is not None:
+            show = with_executed(show, executed, args.executed)
     except CCRError as exc:
         for d in exc.diagnostics:
             print(d.format(), file=sys.stderr)
@@ -106,25 +99,6 @@ def run(args: argparse.Namespace) -> int:
             + ("" if args.no_layout else f"; layout {layout_path(output)}")
         )
     return EXIT_OK
-
-
-#: The path-fit cache that ``ccr compile`` fills with its default ``--out``: reusing it makes an
-#: export right after a compile cost no fitting.
-DEFAULT_CACHE = Path("out") / ".ccr-cache"
-
-
-def _compile(script: Path, args: argparse.Namespace) -> tuple[dict[str, Any], list[Diagnostic]]:
-    from ccr.compile import compile_file
-
-    result = compile_file(script, cache_dir=None if args.no_cache else DEFAULT_CACHE)
-    diagnostics = list(result.plan.diagnostics)
-    if args.verify:
-        from ccr.verify import verify
-
-        diagnostics.extend(verify(result).diagnostics)
-    for d in diagnostics:
-        print(d.format(), file=sys.stderr)
-    return result.plan.to_json(), diagnostics
 
 
 def _start_ns(text: str) -> int:

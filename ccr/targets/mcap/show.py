@@ -1,8 +1,8 @@
-"""What an MCAP log shows, read from plan.json's document (and a recording's executed.json).
+"""What an MCAP log shows: gathered from a Plan (and a recording's executed.json).
 
-The writer works on the documented file format rather than on in-memory stage types, so a plan
-loaded from disk, a freshly compiled plan (``plan.to_json()``) and a recording of a run
-(``executed.json``: plan.json's sample format for what happened) all arrive the same way.
+The numbers drawn are those of the plan's published form, ``plan.to_json()`` (what plan.json holds,
+at its documented precision), so Foxglove shows exactly what plan.json says; a recording of a run
+(``executed.json``: plan.json's sample format for what happened) arrives the same way.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ccr.diagnostics import Diagnostic
+from ccr.schedule import Plan
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -101,16 +102,26 @@ class Show:
     logs: tuple[LogEntry, ...] = ()
 
 
-def show_from_plan(
+def show_of(
+    plan: Plan,
+    diagnostics: Iterable[Diagnostic] | None = None,
+    executed: Mapping[str, Any] | None = None,
+) -> Show:
+    """The show of ``plan``: its diagnostics (``plan.diagnostics`` unless given) and optionally a
+    recorded run (an ``executed.json`` document, whose robots must be the plan's)."""
+    chosen = plan.diagnostics if diagnostics is None else tuple(diagnostics)
+    return show_from_document(plan.to_json(), chosen, executed)
+
+
+def show_from_document(
     doc: Mapping[str, Any],
     diagnostics: Iterable[Diagnostic] = (),
     executed: Mapping[str, Any] | None = None,
     origin: str = "plan.json",
 ) -> Show:
-    """The show of a plan document (plan.json's content), its diagnostics and optionally a run.
+    """The show of a plan document (plan.json's content), ``diagnostics`` and optionally a run.
 
-    ``executed`` is an ``executed.json`` document; its robots must be the plan's. Raises
-    :class:`ShowInputError` naming ``origin`` when the document is not a CCR plan.
+    Raises :class:`ShowInputError` naming ``origin`` when the document is not a CCR plan.
     """
     if doc.get("format") != "ccr-plan" or doc.get("version") != 1:
         raise ShowInputError(f"{origin}: not a CCR plan (expected format ccr-plan, version 1)")
@@ -184,30 +195,6 @@ def read_json(path: str | Path, what: str) -> dict[str, Any]:
     if not isinstance(doc, dict):
         raise ShowInputError(f"{path}: expected a JSON object for the {what}")
     return doc
-
-
-def diagnostics_from_report(doc: Mapping[str, Any], origin: str) -> tuple[LogEntry, ...]:
-    """Log lines from a ``ccr compile --report`` document."""
-    try:
-        return tuple(
-            LogEntry(
-                t=float(d["t_start"] or 0.0),
-                level=LOG_ERROR if d["severity"] == "error" else LOG_WARNING,
-                name=f"ccr.{d['code']}",
-                message=str(d["message"]),
-                file=d["src"][0]["file"] if d["src"] else "",
-                line=int(d["src"][0]["line"]) if d["src"] else 0,
-            )
-            for d in doc["diagnostics"]
-        )
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        raise ShowInputError(f"{origin}: not a ccr --report file ({type(exc).__name__}: {exc})") from None
-
-
-def with_logs(show: Show, logs: Sequence[LogEntry]) -> Show:
-    """``show`` with more log lines, kept in time order."""
-    merged = sorted((*show.logs, *logs), key=lambda e: (e.t, -e.level))
-    return Show(**{**show.__dict__, "logs": tuple(merged)})
 
 
 def _rgb(value: Sequence[int]) -> tuple[int, int, int]:

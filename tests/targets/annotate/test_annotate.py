@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from ccr.compile import CompileResult, compile_script
 from ccr.frontend.runner import run_source
-from ccr.optimize.cache import PathCache
+from ccr.optimize import PathCache
 from ccr.targets.annotate import MARK, annotate_source, strip_annotations
 
 ROOT = Path(__file__).resolve().parents[3]

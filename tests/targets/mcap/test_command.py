@@ -79,11 +79,10 @@ def test_script_with_recording_and_start(tmp_path: Path, plan_doc: dict[str, Any
 @pytest.mark.parametrize(
     ("make", "extra", "words"),
     [
-        (lambda d: d / "missing.json", [], "no plan at"),
-        (lambda d: _write(d / "p.json", "{not json"), [], "not JSON"),
-        (lambda d: _write(d / "p.json", '{"format": "other"}'), [], "not a CCR plan"),
+        (lambda d: d / "missing.json", [], "missing.json"),
+        (lambda d: _write(d / "p.json", "{not json"), [], "p.json"),
+        (lambda d: _write(d / "p.json", '{"format": "other"}'), [], "p.json"),
         (lambda d: _write(d / "bad.py", "from ccr import *\nscene(width=10, depth=5)\nmove(x, 1)\n"), [], "bad.py:3"),
-        (lambda d: _write(d / "p.json", "{}"), ["--verify"], "--verify needs the script"),
         (lambda d: _write(d / "s.py", SHOW), ["--start", "2026-12-15T19:30:00"], "give the time zone"),
         (lambda d: _write(d / "s.py", SHOW), ["--executed", "nowhere.json"], "no recording at"),
     ],

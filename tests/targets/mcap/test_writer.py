@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from ccr.compile import CompileResult
-from ccr.targets.mcap import ShowInputError, mcap_bytes, show_from_plan, with_executed
+from ccr.targets.mcap import ShowInputError, mcap_bytes, show_from_document, show_of, with_executed
 from ccr.targets.mcap.messages import heading_of
 from ccr.targets.mcap.writer import SCHEMA_FILES, schema_text
 from tests.targets.mcap.conftest import find_shared_schemas
@@ -74,7 +74,7 @@ def synthetic_run(plan_doc: dict[str, Any], lag: float = 0.13, offset: float = 0
 
 @pytest.fixture(scope="module")
 def exported(compiled: CompileResult, plan_doc: dict[str, Any]) -> tuple[Read, dict[str, str]]:
-    show = show_from_plan(plan_doc, compiled.plan.diagnostics, executed=synthetic_run(plan_doc))
+    show = show_of(compiled.plan, executed=synthetic_run(plan_doc))
     return read_back(mcap_bytes(show))
 
 
@@ -169,9 +169,9 @@ def test_diagnostics_and_barriers_are_logged_with_their_script_lines(
 
 
 def test_file_is_chunked_indexed_and_byte_stable(compiled: CompileResult, plan_doc: dict[str, Any]) -> None:
-    show = show_from_plan(plan_doc, compiled.plan.diagnostics)
+    show = show_from_document(plan_doc, compiled.plan.diagnostics)
     data = mcap_bytes(show)
-    assert data == mcap_bytes(show_from_plan(plan_doc, compiled.plan.diagnostics))
+    assert data == mcap_bytes(show_from_document(plan_doc, compiled.plan.diagnostics))
     summary = make_reader(io.BytesIO(data)).get_summary()
     assert summary is not None and summary.statistics is not None
     assert summary.chunk_indexes
@@ -184,7 +184,7 @@ def test_file_is_chunked_indexed_and_byte_stable(compiled: CompileResult, plan_d
 
 def test_start_instant_shifts_every_time(plan_doc: dict[str, Any]) -> None:
     start = 1_797_000_000 * 10**9
-    per_topic, _ = read_back(mcap_bytes(show_from_plan(plan_doc), start_ns=start))
+    per_topic, _ = read_back(mcap_bytes(show_from_document(plan_doc), start_ns=start))
     ns, pose = per_topic["/plan/Nille/pose"][1]
     assert ns == start + round(plan_doc["dt"] * 1e9)
     assert pose["timestamp"] == {"sec": ns // 10**9, "nsec": ns % 10**9}
@@ -214,13 +214,13 @@ def test_bad_recordings_are_named_not_crashed(plan_doc: dict[str, Any], change: 
     run = synthetic_run(plan_doc)
     change(run)
     with pytest.raises(ShowInputError, match=words) as info:
-        with_executed(show_from_plan(plan_doc), run, "run.json")
+        with_executed(show_from_document(plan_doc), run, "run.json")
     assert str(info.value).startswith("run.json")
 
 
 def test_not_a_plan_is_named() -> None:
     with pytest.raises(ShowInputError, match=r"x\.json: not a CCR plan"):
-        show_from_plan({"format": "something"}, origin="x.json")
+        show_from_document({"format": "something"}, origin="x.json")
 
 
 def short_plan(plan_doc: dict[str, Any]) -> dict[str, Any]:
@@ -253,7 +253,7 @@ def test_any_recorded_pose_reads_back(
     samples = {"t": [0.5 * i for i in range(n)], "x": xs, "y": ys, "heading": hs}
     samples |= {k: [0.0] * n for k in ("v", "omega", "wheel_left", "wheel_right")}
     run = {"robots": [{"name": "Frederik", "samples": samples}]}
-    per_topic, _ = read_back(mcap_bytes(with_executed(show_from_plan(short_plan(plan_doc)), run), start_ns=start))
+    per_topic, _ = read_back(mcap_bytes(with_executed(show_from_document(short_plan(plan_doc)), run), start_ns=start))
     got = per_topic["/executed/Frederik/pose"]
     assert [ns - start for ns, _ in got] == [round(t * 1e9) for t in samples["t"]]
     for (_, p), (x, y, h) in zip(got, poses, strict=True):
