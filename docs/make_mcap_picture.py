@@ -136,7 +136,8 @@ def main() -> None:
     fig = plt.figure(figsize=(14, 5.4), layout="constrained")
     grid = fig.add_gridspec(3, 2, width_ratios=[1.25, 1])
     draw_scene(fig.add_subplot(grid[:, 0]), topics)
-    draw_plot(fig.add_subplot(grid[0, 1]), topics, ["wheel_left", "wheel_right"], "Plot: /plan/NAME/state.wheel_left, .wheel_right (deg/s)")
+    wheels = "Plot: /plan/NAME/state.wheel_left, .wheel_right (deg/s)"
+    draw_plot(fig.add_subplot(grid[0, 1]), topics, ["wheel_left", "wheel_right"], wheels)
     draw_plot(fig.add_subplot(grid[1, 1]), topics, ["v"], "Plot: /plan/NAME/state.v (m/s)")
     draw_log(fig.add_subplot(grid[2, 1]), topics)
     fig.suptitle(f"ccr export mcap {EXAMPLE.relative_to(ROOT)}: what each panel of the layout shows", fontsize=11)

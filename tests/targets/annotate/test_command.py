@@ -92,3 +92,19 @@ def test_real_command_line_prints_no_traceback(script: Path) -> None:
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.count(MARK) == 2 and "Traceback" not in done.stderr
+
+
+def test_instructions_from_a_helper_module_are_credited_to_the_calling_lines(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "moves.py").write_text("from ccr import *\n\ndef there_and_back(r):\n    move(r, 0.5)\n    moveBacking(r, 0.5)\n")
+    show = tmp_path / "show.py"
+    show.write_text(GOOD + "import moves\nmoves.there_and_back(nille)\nmoves.there_and_back(nille)\n")
+    assert main(["annotate", str(show)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert MARK in lines[7] and MARK in lines[8] and MARK not in lines[6]
+    # Each call spans its two moves: the second starts where the first ends.
+    first_end = lines[7].split("–")[1].split(" ")[0]
+    assert lines[8].split(MARK)[1].startswith(first_end)
+    assert "⏱" not in (tmp_path / "moves.py").read_text()
