@@ -65,8 +65,12 @@ def run(args: argparse.Namespace) -> int:
     if args.in_place or args.output:
         target = script if args.in_place else Path(args.output)
         # Annotating an annotated script whose plan has not changed leaves the file alone.
-        if not (target.exists() and target.read_bytes() == data):
-            write_atomic_bytes(target, data)
+        try:
+            if not (target.is_file() and target.read_bytes() == data):
+                write_atomic_bytes(target, data)
+        except OSError as exc:
+            print(f"ccr: error: cannot write {target}: {exc.strerror or exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     else:
         sys.stdout.write(text)
     return EXIT_OK

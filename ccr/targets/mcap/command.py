@@ -88,9 +88,13 @@ def run(args: argparse.Namespace) -> int:
     except ShowInputError as exc:
         print(f"ccr: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    size = write_mcap(show, output, start_ns)
-    if not args.no_layout:
-        write_atomic(layout_path(output), layout_text(show))
+    try:
+        size = write_mcap(show, output, start_ns)
+        if not args.no_layout:
+            write_atomic(layout_path(output), layout_text(show))
+    except OSError as exc:
+        print(f"ccr: error: cannot write {output}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if not args.quiet:
         extra = f" and {len(show.executed)} recorded" if show.executed else ""
         print(

@@ -205,7 +205,8 @@ def _rgb(value: Sequence[int]) -> tuple[int, int, int]:
 def _look(robot: Mapping[str, Any], index: int) -> RobotLook:
     fp = robot["type"]["footprint"]
     name = str(robot["name"])
-    slug = re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_") or f"robot{index}"
+    # Foxglove's message paths (``/plan/NAME/state.v``) take letters, digits and _ unquoted.
+    slug = re.sub(r"[^A-Za-z0-9_]+", "_", name).strip("_") or f"robot{index}"
     return RobotLook(name, slug, _rgb(robot["color"]), float(fp["length"]), float(fp["width"]), float(fp["offset"]))
 
 
@@ -276,7 +277,7 @@ def _plan_logs(doc: Mapping[str, Any]) -> tuple[LogEntry, ...]:
 
 
 def _slug_plain(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_-]+", "_", name)
+    return re.sub(r"[^A-Za-z0-9_]+", "_", name)
 
 
 def _diagnostic_log(d: Diagnostic) -> LogEntry:

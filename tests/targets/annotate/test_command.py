@@ -108,3 +108,11 @@ def test_instructions_from_a_helper_module_are_credited_to_the_calling_lines(
     first_end = lines[7].split("–")[1].split(" ")[0]
     assert lines[8].split(MARK)[1].startswith(first_end)
     assert "⏱" not in (tmp_path / "moves.py").read_text()
+
+
+def test_unwritable_output_is_bad_input(script: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    folder = script.with_name("timed.py")
+    folder.mkdir()
+    assert main(["annotate", str(script), "-o", str(folder)]) == 2
+    assert f"cannot write {folder}" in capsys.readouterr().err
+    assert script.read_text() == GOOD

@@ -120,3 +120,11 @@ def test_independent_validator_accepts_the_file(plan_file: Path, tmp_path: Path)
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def test_unwritable_output_is_bad_input(plan_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    folder = tmp_path / "show.mcap"
+    folder.mkdir()
+    assert main(["export", "mcap", str(plan_file), "-o", str(folder), "-q"]) == 2
+    assert f"cannot write {folder}" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []

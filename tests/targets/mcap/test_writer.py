@@ -260,3 +260,12 @@ def test_any_recorded_pose_reads_back(
         assert p["pose"]["position"]["x"] == pytest.approx(x, abs=1e-6)
         assert p["pose"]["position"]["y"] == pytest.approx(y, abs=1e-6)
         assert math.isclose((heading_of(p["pose"]["orientation"]) - h + 180) % 360 - 180, 0, abs_tol=1e-6)
+
+
+def test_names_that_differ_in_punctuation_get_distinct_topics(plan_doc: dict[str, Any]) -> None:
+    doc = short_plan(plan_doc)
+    doc["robots"][0]["name"], doc["robots"][1]["name"] = "Anna B.", "Anna-B"
+    per_topic, _ = read_back(mcap_bytes(show_from_document(doc)))
+    assert {"/plan/Anna_B/pose", "/plan/Anna_B_2/pose"} <= set(per_topic)
+    labels = {e["texts"][0]["text"] for e in per_topic["/scene/robots"][0][1]["entities"]}
+    assert labels == {"Anna B.", "Anna-B"}
