@@ -282,7 +282,8 @@ def _slug_plain(name: str) -> str:
 
 def _diagnostic_log(d: Diagnostic) -> LogEntry:
     loc = d.src[0] if d.src else None
-    t = d.t_start if d.t_start is not None and math.isfinite(d.t_start) else 0.0
+    # A finding without a time (or before the show) is logged at the start: log times are unsigned.
+    t = max(0.0, d.t_start) if d.t_start is not None and math.isfinite(d.t_start) else 0.0
     return LogEntry(
         t,
         LOG_ERROR if d.severity == "error" else LOG_WARNING,

@@ -18,9 +18,11 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 
 from ccr.compile import CompileResult
+from ccr.diagnostics import Diagnostic
 from ccr.targets.mcap import ShowInputError, mcap_bytes, show_from_document, show_of, with_executed
 from ccr.targets.mcap.messages import heading_of
 from ccr.targets.mcap.writer import SCHEMA_FILES, schema_text
+from ccr.verify import verify
 from tests.targets.mcap.conftest import find_shared_schemas
 
 # A dev dependency without type stubs, imported the way the plan-schema tests do.
@@ -152,16 +154,12 @@ def test_executed_run_is_written_as_extra_topics(
     assert frames == {f"{r['name']}/executed" for r in run["robots"]}
 
 
-def test_diagnostics_and_barriers_are_logged_with_their_script_lines(
-    exported: tuple[Read, dict[str, str]], compiled: CompileResult
-) -> None:
+def test_barriers_and_segments_are_logged_with_their_script_lines(exported: tuple[Read, dict[str, str]]) -> None:
     per_topic, _ = exported
     logs = [doc for _, doc in per_topic["/log"]]
     (release,) = [log for log in logs if log["name"] == "ccr.synchronize"]
     assert release["file"] == "show.py" and release["line"] == 12 and release["level"] == 2
     assert "released at" in release["message"]
-    for d in compiled.plan.diagnostics:
-        assert any(log["message"] == d.message and log["line"] == d.src[0].line for log in logs)
     starts = [log for log in logs if log["name"].startswith("ccr.segment.")]
     assert sorted(log["line"] for log in starts) == [10, 11, 13, 14]
     times = [ns for ns, _ in per_topic["/log"]]
@@ -269,3 +267,18 @@ def test_names_that_differ_in_punctuation_get_distinct_topics(plan_doc: dict[str
     assert {"/plan/Anna_B/pose", "/plan/Anna_B_2/pose"} <= set(per_topic)
     labels = {e["texts"][0]["text"] for e in per_topic["/scene/robots"][0][1]["entities"]}
     assert labels == {"Anna B.", "Anna-B"}
+
+
+def test_every_diagnostic_is_logged_at_its_time_with_its_line(compiled: CompileResult) -> None:
+    found = verify(compiled.plan).diagnostics
+    assert any(d.code == "forbidden-area" for d in found)
+    timeless = Diagnostic("warning", "limit", "a finding with neither time nor place")
+    per_topic, _ = read_back(mcap_bytes(show_of(compiled.plan, [*found, timeless])))
+    logs = per_topic["/log"]
+    for d in found:
+        ((ns, log),) = [(ns, log) for ns, log in logs if log["message"] == d.message]
+        assert ns == round((d.t_start or 0.0) * 1e9)
+        assert (log["file"], log["line"], log["name"]) == (d.src[0].file, d.src[0].line, f"ccr.{d.code}")
+        assert log["level"] == (4 if d.severity == "error" else 3)
+    ((ns, log),) = [(ns, log) for ns, log in logs if log["message"] == timeless.message]
+    assert (ns, log["file"], log["line"]) == (0, "", 0)
