@@ -1,5 +1,6 @@
-"""Back ends that consume ``plan.json`` (see DESIGN.md): simulator, EV3, MCAP, web view.
+"""Back ends that read a Plan (see DESIGN.md): simulator, EV3, MCAP, web view, the timed script.
 
-None is implemented yet; each subpackage's docstring says what it will own. The plan format they
-will read is fixed and documented in ``docs/plan-format.md``.
+Implemented: ``mcap`` (``ccr export mcap``: Foxglove logs, docs/mcap.md) and ``annotate``
+(``ccr annotate``: the script with its timing, docs/annotate.md). Each subpackage's docstring says
+what it owns; its ``command`` module holds its command-line side.
 """

@@ -107,14 +107,18 @@ def test_headings_turn_the_robot_s_x_axis_the_compass_way() -> None:
         assert x_axis == pytest.approx(forward, abs=1e-4)
 
 
-def test_independent_validator_accepts_the_file(plan_file: Path, tmp_path: Path) -> None:
+def test_independent_validator_accepts_the_file(plan_file: Path, tmp_path: Path, plan_doc: dict[str, Any]) -> None:
+    """.ci/run checks the exported example; this checks a file with a recording in it as well."""
     tool = doctor()
     if tool is None:
         pytest.skip("pymcap-cli (a dev dependency) is not installed")
+    run = tmp_path / "executed.json"
+    run.write_text(json.dumps(synthetic_run(plan_doc)))
     out = tmp_path / "show.mcap"
-    assert main(["export", "mcap", str(plan_file), "-o", str(out), "-q"]) == 0
+    assert main(["export", "mcap", str(plan_file), "-o", str(out), "--executed", str(run), "-q"]) == 0
     done = subprocess.run([tool, "doctor", str(out)], capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0, done.stdout + done.stderr
+    assert "passed" in done.stdout
 
 
 def _write(path: Path, text: str) -> Path:
