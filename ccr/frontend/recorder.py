@@ -212,4 +212,5 @@ def recording(source: str) -> Iterator[Recorder]:
         yield rec
     finally:
         _current.reset(token)
+        rec.calls.release()
 

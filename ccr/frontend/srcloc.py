@@ -65,6 +65,11 @@ class CallTracker:
         self._serials = serials
         return serials
 
+    def release(self) -> None:
+        """Let go of the frames kept for comparison (their locals), once recording is over."""
+        self._frames = []
+        self._serials = []
+
 
 def user_srcloc(skip: int = 1, calls: CallTracker | None = None) -> SrcLoc | None:
     """The innermost caller outside ``ccr/``: where the director wrote the instruction.
