@@ -67,11 +67,12 @@ def line_timings(plan: Plan, file: str) -> dict[int, LineTiming]:
     calls: dict[int, tuple[int, list[float], set[str]]] = {}
 
     def credit_callers(src: SrcLoc, times: tuple[float, float], robots: tuple[str, ...], own_line: int | None) -> None:
-        seen = {own_line} if own_line is not None else set()
         for site in src.callers:
-            if not here(site.file) or site.line in seen:
+            # A comprehension or lambda on the instruction's own line is a call from that line
+            # into itself: the instruction's run already says it. Recursion calls from one line
+            # several times, each its own call with its own span.
+            if not here(site.file) or site.line == own_line:
                 continue
-            seen.add(site.line)
             _, bounds, names = calls.setdefault(site.call, (site.line, [], set()))
             bounds.extend(times)
             names.update(robots)

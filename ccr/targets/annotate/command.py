@@ -41,6 +41,13 @@ def run(args: argparse.Namespace) -> int:
     from ccr.targets.annotate.annotate import annotate_source, strip_annotations
 
     script = Path(args.script)
+    if script.suffix == ".json":
+        print(
+            f"ccr: error: {script}: ccr annotate writes the script back, so it needs the script "
+            "(plan.json does not keep which call produced what); give show.py",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     try:
         raw = script.read_bytes()
     except OSError as exc:

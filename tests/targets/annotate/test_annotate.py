@@ -194,3 +194,40 @@ def test_any_layout_round_trips(
     assert annotate_source(annotated, result.plan, "show.py") == annotated
     assert compile_text(annotated, cache).plan.dumps() == result.plan.dumps()
     assert annotated.count(MARK) == len(body)
+
+
+EDGES = """\
+from ccr import *
+scene(width=10, depth=5)
+nille = robot("Nille", color(255, 128, 128))
+frederik = robot("Frederik", color(128, 128, 255))
+initialPose(nille, 0, 1, north)
+initialPose(frederik, 2, 1, north)
+
+def spiral(r, n):
+    if n:
+        move(r, 0.1 * n)
+        spiral(r, n - 1)
+
+spiral(nille, 3)
+[wait(r, 1) for r in (nille, frederik)]
+"""
+
+
+def test_recursive_calls_each_span_their_own_output() -> None:
+    result = compile_text(EDGES)
+    text = annotate_source(EDGES, result.plan, "show.py")
+    moves = [ps for ps in result.plan.robot("Nille").segments if ps.segment.kind == "move"]
+    end = moves[-1].t_end
+    # spiral(r, 2) produced moves 2 and 3, spiral(r, 1) move 3: both end with the last move.
+    assert annotation(text, 11) == f"{moves[1].t_start:.2f}–{end:.2f}, {moves[2].t_start:.2f}–{end:.2f} s"
+    assert annotation(text, 13) == f"{moves[0].t_start:.2f}–{end:.2f} s"
+
+
+def test_a_comprehension_lists_the_runs_of_its_own_line() -> None:
+    result = compile_text(EDGES)
+    text = annotate_source(EDGES, result.plan, "show.py")
+    waits = sorted(
+        (ps.t_start, rp.name, ps.t_end) for rp in result.plan.robots for ps in rp.segments if ps.segment.kind == "wait"
+    )
+    assert annotation(text, 14) == ", ".join(f"{name} {a:.2f}–{b:.2f}" for a, name, b in waits) + " s"

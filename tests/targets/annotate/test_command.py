@@ -75,6 +75,11 @@ def test_a_script_with_an_error_is_not_touched(
 
 
 def test_unreadable_input_is_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plan = tmp_path / "plan.json"
+    plan.write_text("{}")
+    assert main(["annotate", str(plan), "--in-place"]) == 2
+    assert "needs the script" in capsys.readouterr().err
+    assert plan.read_text() == "{}"
     assert main(["annotate", str(tmp_path / "missing.py")]) == 2
     assert "cannot read" in capsys.readouterr().err
     latin = tmp_path / "latin.py"
