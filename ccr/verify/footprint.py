@@ -22,8 +22,6 @@ from ccr.ir import RobotType
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
-    "footprint_aabbs",
-    "footprint_centres",
     "footprint_corners",
     "footprint_radius",
     "rect_separation",
@@ -41,15 +39,6 @@ def _axes(heading: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, Floa
     h = np.radians(np.asarray(heading, dtype=np.float64))
     s, c = np.sin(h), np.cos(h)
     return s, c, c, -s
-
-
-def footprint_centres(
-    rtype: RobotType, x: FloatArray, y: FloatArray, heading: FloatArray
-) -> FloatArray:
-    """Centres of the footprint rectangles, shape (n, 2)."""
-    fx, fy, _, _ = _axes(heading)
-    off = rtype.footprint.offset
-    return np.stack([np.asarray(x) + off * fx, np.asarray(y) + off * fy], axis=-1)
 
 
 def footprint_corners(
@@ -87,18 +76,6 @@ def footprint_radius(rtype: RobotType, clearance: float = 0.0) -> float:
     """
     fp = rtype.footprint
     return math.hypot(abs(fp.offset) + fp.length / 2.0 + clearance, fp.width / 2.0 + clearance)
-
-
-def footprint_aabbs(
-    rtype: RobotType,
-    x: FloatArray,
-    y: FloatArray,
-    heading: FloatArray,
-    clearance: float = 0.0,
-) -> FloatArray:
-    """Axis-aligned bounds of each (inflated) footprint, shape (n, 4): xmin, ymin, xmax, ymax."""
-    c = footprint_corners(rtype, x, y, heading, clearance)
-    return np.concatenate([c.min(axis=1), c.max(axis=1)], axis=-1)
 
 
 def _edge_normals(corners: FloatArray) -> FloatArray:

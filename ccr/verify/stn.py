@@ -121,9 +121,12 @@ class Schedule:
 
 @dataclass(frozen=True)
 class Witness:
-    """An admissible timing that answers a question: the times (s) of the queried events."""
+    """An admissible timing that answers a question: the times (s) of the queried events.
 
-    times: dict[Event, float]
+    The keys are the queried positions (:data:`PosEvent`; integral positions are chain
+    boundaries, so a boundary :data:`Event` looks its time up directly)."""
+
+    times: dict[PosEvent, float]
     splits: int = 0  # how many branch-and-bound nodes it took
 
 
@@ -446,7 +449,7 @@ class TimingNetwork:
         # Times in the reduced graph count from the origin barrier; any admissible release of it
         # will do for the witness, so report them from its nominal release.
         base = 0.0 if red.origin_barrier is None else self.nominal.release[red.origin_barrier]
-        return Witness({ev: base + float(sol[red.node[ev]]) for ev in events}, splits)  # type: ignore[misc]
+        return Witness({ev: base + float(sol[red.node[ev]]) for ev in events}, splits)
 
     def _overlap_without_barriers(
         self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, events: list[PosEvent]
@@ -483,12 +486,12 @@ class TimingNetwork:
         x = min(max(xl, yl + d), xh)
         y = x - d
         base = 0.0 if origin is None else self.nominal.release[origin]
-        times = {(a, p1): base + x, (b, q1): base + y}
+        times: dict[PosEvent, float] = {(a, p1): base + x, (b, q1): base + y}
         if p2 is not None:
             times[(a, p2)] = base + x + ph
         if q2 is not None:
             times[(b, q2)] = base + y + qh
-        return Witness(times, 0)  # type: ignore[arg-type]
+        return Witness(times, 0)
 
     def max_difference(self, x: Event, y: Event) -> float:
         """The largest ``t(y) - t(x)`` over all admissible timings (``inf`` if unbounded)."""

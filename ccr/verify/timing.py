@@ -37,10 +37,11 @@ import numpy.typing as npt
 
 from ccr.defaults import DEFAULT_CLEARANCE, DEFAULT_DRIFT
 from ccr.diagnostics import Diagnostic, SrcLoc, error
-from ccr.schedule import Plan, RobotPlan, sample_times
-from ccr.verify.footprint import footprint_corners, rect_separation, rect_signed_distance
-from ccr.verify.geometry import RobotMotion, find_episodes
-from ccr.verify.stn import PosSpan, Span, Step, TimingNetwork, Witness
+from ccr.schedule import Plan, RobotPlan
+from ccr.verify.episodes import pair_episodes
+from ccr.verify.footprint import footprint_corners, rect_separation
+from ccr.verify.motion import RobotMotion, plan_grid
+from ccr.verify.stn import PosEvent, PosSpan, Span, Step, TimingNetwork, Witness
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -466,15 +467,6 @@ _NEAR_BUDGET = 4000
 _SAT_CHUNK = 100_000
 
 
-def _plan_grid(plan: Plan) -> FloatArray:
-    """The sample times the geometric checker uses (the plan's own grid)."""
-    if plan.robots:
-        t = plan.robots[0].samples.t
-        if all(rp.samples.t.shape == t.shape for rp in plan.robots) and t.size:
-            return np.asarray(t, dtype=np.float64)
-    return sample_times(plan.duration, plan.dt)
-
-
 class _Geometry:
     """Exact footprints on demand, and the nominal contacts of robot pairs.
 
@@ -487,7 +479,7 @@ class _Geometry:
     def __init__(self, plan: Plan, clearance: float) -> None:
         self.plan = plan
         self.clearance = clearance
-        self.grid = _plan_grid(plan)
+        self.grid = plan_grid(plan)
         self._motions: dict[str, RobotMotion] = {}
 
     def motion(self, robot: str) -> RobotMotion:
@@ -506,18 +498,7 @@ class _Geometry:
         s0 = max(0, int(np.searchsorted(grid, t0, side="right")) - 1)
         s1 = min(n - 1, int(np.searchsorted(grid, min(t1, float(grid[-1])), side="left")))
         s1 = max(s1, min(s0 + 1, n - 1))
-        ma, mb = self.motion(a), self.motion(b)
-        sl = slice(s0, s1 + 1)
-
-        def dist_at(times: FloatArray) -> FloatArray:
-            return rect_signed_distance(ma.corners_at(times), mb.corners_at(times))
-
-        def bound(ta: FloatArray, tb: FloatArray) -> FloatArray:
-            return ma.delta_between(ta, tb) + mb.delta_between(ta, tb)
-
-        f = rect_signed_distance(ma.corners[sl], mb.corners[sl])
-        delta = ma.delta[s0:s1] + mb.delta[s0:s1]
-        return bool(find_episodes(grid[sl], f, delta, dist_at, bound, self.clearance))
+        return bool(pair_episodes(self.motion(a), self.motion(b), s0, s1, self.clearance))
 
     def box(self, robot: str, t0: float, t1: float, moving: bool) -> FloatArray:
         """An oriented box (1, 4, 2) holding the robot's inflated footprint over [t0, t1].
@@ -641,12 +622,12 @@ def _near_miss(
         if (fine_a and fine_b) or nodes >= _NEAR_BUDGET:
             if w is None:
                 # They overlap in the plan itself: the plan's times are the witness.
-                times = {(sa.robot, pa[0]): x0, (sb.robot, pb[0]): y0}
+                times: dict[PosEvent, float] = {(sa.robot, pa[0]): x0, (sb.robot, pb[0]): y0}
                 if pa[1] is not None:
                     times[(sa.robot, pa[1])] = x1
                 if pb[1] is not None:
                     times[(sb.robot, pb[1])] = y1
-                w = Witness(times)  # type: ignore[arg-type]
+                w = Witness(times)
             return (x0, x1), (y0, y1), pa, pb, w
         if not fine_a and (fine_b or x1 - x0 >= y1 - y0):
             xm = 0.5 * (x0 + x1)

@@ -13,7 +13,7 @@ from ccr.ir import Scene
 from ccr.ir.robot_types import EV3, HUMAN
 from ccr.schedule import Plan
 from ccr.verify.footprint import footprint_corners, rect_signed_distance
-from ccr.verify.geometry import check_geometry, swept_overlaps
+from ccr.verify.geometry import check_geometry
 from tests.verify.plan_builder import area, make_plan, robot
 
 DT = 0.02
@@ -162,21 +162,6 @@ def test_distance_matches_fcl() -> None:
             dres = fcl.DistanceResult()
             d = fcl.distance(objs[0], objs[1], fcl.DistanceRequest(), dres)
             assert ours[i] == pytest.approx(d, abs=1e-6)
-
-
-def test_swept_overlaps() -> None:
-    a = robot("Nille", (-1.0, 1.0, 90.0), [("move", 2.0, 0.5)])
-    b = robot("Frederik", (0.0, 0.2, 0.0), [("move", 2.0, 0.5)])
-    plan = make_plan([a, b])
-    # Nille sweeps x in [-1.12, -0.32] during (0, 1): clear of Frederik's x in [-0.11, 0.11].
-    # Frederik's y stays below 0.88 < 0.89 during (0, 1) and passes y = 1 during (1, 4).
-    got = swept_overlaps(plan, "Nille", [(0, 1), (1, 3), (3, 4)], "Frederik", [(0, 1.0), (1.0, 4)])
-    assert got == [(1, 1)]
-    # Regardless of time: Nille after the crossing still meets Frederik's earlier track.
-    assert swept_overlaps(plan, "Nille", [(1.8, 2.2)], "Frederik", [(0, 4)]) == [(0, 0)]
-    # A clearance widens the swept areas: Frederik's x in [-0.11, 0.11], Nille's back at -0.32.
-    assert swept_overlaps(plan, "Nille", [(0, 1)], "Frederik", [(0, 4)], clearance=0.25) == [(0, 0)]
-    assert swept_overlaps(plan, "Nille", [(0, 1)], "Frederik", [(0, 4)], clearance=0.2) == []
 
 
 # --- Property: agrees with a dense brute-force check ---------------------------------------

@@ -1,0 +1,217 @@
+"""Episodes: the maximal time windows in which a distance stays below a threshold.
+
+``find_episodes`` runs on exact values at sample times plus a bound on how much the value can
+change between them (the motion bound of :class:`~ccr.verify.motion.RobotMotion`), so nothing
+deeper than :data:`LENGTH_TOLERANCE` between two samples is missed (``docs/verification.md``,
+"Geometry", steps 3 and 4).  Geometry verification finds its collisions, forbidden-area entries
+and stage exits with it; timing verification asks :func:`pair_episodes` whether two robots touch
+in the plan itself, so it leaves out exactly what geometry reports.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ccr.verify.footprint import FloatArray, rect_signed_distance
+from ccr.verify.motion import RobotMotion
+
+__all__ = ["LENGTH_TOLERANCE", "Episode", "find_episodes", "pair_episodes"]
+
+#: Contacts shallower than this (m) may be missed between samples; nothing deeper is.
+LENGTH_TOLERANCE = 1e-5
+#: Numerical slack (m): exactly touching (distance == clearance) is not a contact.
+_EPS = 1e-9
+#: Rounds of 16-section when refining an episode boundary: a sample step / 16**3.
+_REFINE_ROUNDS = 3
+_SECTIONS = 16
+#: Upper bound on the bisection frontier, so a pathological exact graze stays bounded.
+_MAX_FRONTIER = 200_000
+
+DistanceFn = Callable[[FloatArray], FloatArray]
+BoundFn = Callable[[FloatArray, FloatArray], FloatArray]
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, slots=True)
+class Episode:
+    """A maximal time window where a distance stayed below its threshold.
+
+    ``extreme`` is the smallest distance seen (negative: minus the deepest penetration), at
+    ``t_extreme``.
+    """
+
+    t_start: float
+    t_end: float
+    extreme: float
+    t_extreme: float
+
+
+def _refine(
+    tl: FloatArray,
+    tr: FloatArray,
+    left_state: BoolArray,
+    inside: Callable[[FloatArray], tuple[FloatArray, BoolArray]],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Narrow brackets [tl, tr] where ``inside`` changes from ``left_state`` (vectorised).
+
+    Returns the new brackets plus every evaluated (time, value) for the episode extremes.
+    """
+    seen_t: list[FloatArray] = []
+    seen_f: list[FloatArray] = []
+    frac = np.linspace(0.0, 1.0, _SECTIONS + 1)[1:-1]
+    for _ in range(_REFINE_ROUNDS):
+        if tl.size == 0:
+            break
+        pts = tl[:, None] + (tr - tl)[:, None] * frac[None, :]
+        vals, states = inside(pts.ravel())
+        states = states.reshape(pts.shape)
+        seen_t.append(pts.ravel())
+        seen_f.append(vals)
+        changed = states != left_state[:, None]
+        has = changed.any(axis=1)
+        first = np.where(has, changed.argmax(axis=1), len(frac))
+        ext = np.concatenate([tl[:, None], pts, tr[:, None]], axis=1)
+        rows = np.arange(tl.size)
+        new_tr = ext[rows, first + 1]
+        new_tl = ext[rows, first]
+        tl, tr = new_tl, new_tr
+    cat_t = np.concatenate(seen_t) if seen_t else np.zeros(0)
+    cat_f = np.concatenate(seen_f) if seen_f else np.zeros(0)
+    return tl, tr, cat_t, cat_f
+
+
+def _hidden_contacts(
+    t: FloatArray,
+    f: FloatArray,
+    delta: FloatArray,
+    f_at: DistanceFn,
+    delta_between: BoundFn,
+    thr: float,
+) -> tuple[list[FloatArray], list[FloatArray], bool]:
+    """Bisect the sample intervals where both ends are clear but the motion bound cannot rule
+    out a dip below ``thr`` between them.
+
+    Returns every evaluated (times, values) and whether any of them is a contact.
+    """
+    contact = f < thr
+    extra_t: list[FloatArray] = []
+    extra_f: list[FloatArray] = []
+    lb = 0.5 * (f[:-1] + f[1:] - delta)
+    cand = ~contact[:-1] & ~contact[1:] & (lb < thr)
+    ta, tb = t[:-1][cand], t[1:][cand]
+    fa, fb = f[:-1][cand], f[1:][cand]
+    found_any = False
+    while ta.size:
+        mid = 0.5 * (ta + tb)
+        fm = f_at(mid)
+        extra_t.append(mid)
+        extra_f.append(fm)
+        hit = fm < thr
+        found_any = found_any or bool(hit.any())
+        keep = ~hit
+        ta, tb, fa, fb, mid, fm = ta[keep], tb[keep], fa[keep], fb[keep], mid[keep], fm[keep]
+        lt = np.concatenate([ta, mid])
+        rt = np.concatenate([mid, tb])
+        lf = np.concatenate([fa, fm])
+        rf = np.concatenate([fm, fb])
+        d = delta_between(lt, rt)
+        go = (0.5 * (lf + rf - d) < thr) & (d > LENGTH_TOLERANCE)
+        ta, tb, fa, fb = lt[go], rt[go], lf[go], rf[go]
+        if ta.size > _MAX_FRONTIER:
+            # A graze at exactly the threshold along a long stretch: report it rather than
+            # spend unbounded time (conservative).
+            extra_t.append(ta)
+            extra_f.append(np.full(ta.shape, thr - LENGTH_TOLERANCE))
+            break
+    return extra_t, extra_f, found_any
+
+
+def _refined_runs(
+    all_t: FloatArray, inside: BoolArray, f_at: DistanceFn, thr: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Runs of consecutive contact points with both ends refined on ``f_at``.
+
+    Returns the runs' start and end times and every time and value evaluated while refining.
+    """
+    edges = np.diff(np.concatenate([[False], inside, [False]]).astype(np.int8))
+    starts = np.flatnonzero(edges == 1)
+    ends = np.flatnonzero(edges == -1) - 1
+
+    def evaluate(times: FloatArray) -> tuple[FloatArray, BoolArray]:
+        vals = f_at(times)
+        return vals, vals < thr
+
+    # Left boundaries: from the clear point before the run to its first contact point.
+    has_left = starts > 0
+    l_tl = all_t[starts[has_left] - 1]
+    l_tr = all_t[starts[has_left]]
+    l_tl, l_tr, lt_seen, lf_seen = _refine(l_tl, l_tr, np.zeros(l_tl.shape, dtype=bool), evaluate)
+    has_right = ends < all_t.size - 1
+    r_tl = all_t[ends[has_right]]
+    r_tr = all_t[ends[has_right] + 1]
+    r_tl, r_tr, rt_seen, rf_seen = _refine(r_tl, r_tr, np.ones(r_tl.shape, dtype=bool), evaluate)
+    t_start = all_t[starts].copy()
+    t_start[has_left] = 0.5 * (l_tl + l_tr)
+    t_end = all_t[ends].copy()
+    t_end[has_right] = 0.5 * (r_tl + r_tr)
+    return t_start, t_end, np.concatenate([lt_seen, rt_seen]), np.concatenate([lf_seen, rf_seen])
+
+
+def find_episodes(
+    t: FloatArray,
+    f: FloatArray,
+    delta: FloatArray,
+    f_at: DistanceFn,
+    delta_between: BoundFn,
+    threshold: float,
+) -> list[Episode]:
+    """Maximal windows where ``f < threshold``, for a 1-Lipschitz-in-motion ``f``.
+
+    ``t``/``f``: a contiguous run of sample times and exact values; ``delta[i]`` bounds the
+    change of ``f`` over ``[t[i], t[i+1]]``; ``f_at`` evaluates exactly, ``delta_between`` bounds
+    the change over arbitrary windows.  No contact deeper than :data:`LENGTH_TOLERANCE` between
+    the samples is missed.
+    """
+    thr = threshold - _EPS
+    extra_t, extra_f, found_any = _hidden_contacts(t, f, delta, f_at, delta_between, thr)
+    if not (f < thr).any() and not found_any:
+        return []
+    all_t = np.concatenate([t, *extra_t])
+    all_f = np.concatenate([f, *extra_f])
+    order = np.argsort(all_t, kind="stable")
+    all_t, all_f = all_t[order], all_f[order]
+    inside = all_f < thr
+    if not inside.any():
+        return []
+    t_start, t_end, ref_t, ref_f = _refined_runs(all_t, inside, f_at, thr)
+    seen_t = np.concatenate([all_t, ref_t])
+    seen_f = np.concatenate([all_f, ref_f])
+    out: list[Episode] = []
+    for a, b in zip(t_start, t_end, strict=True):
+        m = (seen_t >= a) & (seen_t <= b) & (seen_f < thr)
+        if m.any():
+            idx = np.flatnonzero(m)[np.argmin(seen_f[m])]
+            out.append(Episode(float(a), float(b), float(seen_f[idx]), float(seen_t[idx])))
+        else:
+            out.append(Episode(float(a), float(b), float(threshold), float(a)))
+    return out
+
+
+def pair_episodes(a: RobotMotion, b: RobotMotion, s0: int, s1: int, clearance: float) -> list[Episode]:
+    """Episodes in which robots ``a`` and ``b`` come closer than ``clearance`` at equal times,
+    between samples ``s0`` and ``s1`` (inclusive) of their common grid."""
+
+    def dist_at(times: FloatArray) -> FloatArray:
+        return rect_signed_distance(a.corners_at(times), b.corners_at(times))
+
+    def bound(ta: FloatArray, tb: FloatArray) -> FloatArray:
+        return a.delta_between(ta, tb) + b.delta_between(ta, tb)
+
+    sl = slice(s0, s1 + 1)
+    f = rect_signed_distance(a.corners[sl], b.corners[sl])
+    delta = a.delta[s0:s1] + b.delta[s0:s1]
+    return find_episodes(a.grid[sl], f, delta, dist_at, bound, clearance)
