@@ -141,6 +141,38 @@ class _Reduced:
     stats: dict[str, int] = field(default_factory=dict)
 
 
+class _Nodes:
+    """Node numbers of the reduced distance graph: 0 is the origin, a barrier's release is one
+    node for all its participants, any other position its own; numbered in order of asking."""
+
+    def __init__(self, chains: dict[str, tuple[Step, ...]], start: dict[str, int]) -> None:
+        self.chains = chains
+        self.start = start
+        self.node: dict[PosEvent, int] = {}
+        self.release: dict[int, int] = {}
+        self.count = 1
+
+    def _new(self) -> int:
+        self.count += 1
+        return self.count - 1
+
+    def of(self, r: str, p: float) -> int:
+        """The node of position ``p`` of robot ``r``."""
+        if p == self.start[r]:
+            return 0
+        # The step that ends at (or contains) position p; a fraction lies in a timed step.
+        prev = self.chains[r][math.ceil(p) - 1]
+        if prev.barrier is not None:
+            b = prev.barrier
+            if b not in self.release:
+                self.release[b] = self._new()
+            return self.release[b]
+        key = (r, p)
+        if key not in self.node:
+            self.node[key] = self._new()
+        return self.node[key]
+
+
 class TimingNetwork:
     """Robot chains of steps joined by barriers, each robot with its drift ``e``.
 
@@ -307,9 +339,9 @@ class TimingNetwork:
                 return {r: bp[r] + 1 for r in self.robots}, b
         return dict.fromkeys(self.robots, 0), None
 
-    def _reduce(self, events: Sequence[PosEvent]) -> _Reduced:
-        """The distance graph over the origin, the needed barriers and ``events``."""
-        start, origin = self._origin(events)
+    def _needed(self, events: Sequence[PosEvent], start: dict[str, int]) -> dict[str, float]:
+        """How far each robot's chain matters: up to ``events`` and, backwards, every barrier
+        that one of them depends on (with all its participants up to it)."""
         need: dict[str, float] = {}
         for r, p in events:
             need[r] = max(need.get(r, p), p)
@@ -328,27 +360,13 @@ class TimingNetwork:
                     if need.get(c, -1) < sc + 1:
                         need[c] = sc + 1
                         work.append(c)
-        node: dict[PosEvent, int] = {}
-        rel_node: dict[int, int] = {}
-        counter = [1]
+        return need
 
-        def node_of(r: str, p: float) -> int:
-            if p == start[r]:
-                return 0
-            # The step that ends at (or contains) position p; a fraction lies in a timed step.
-            prev = self.chains[r][math.ceil(p) - 1]
-            if prev.barrier is not None:
-                b = prev.barrier
-                if b not in rel_node:
-                    rel_node[b] = counter[0]
-                    counter[0] += 1
-                return rel_node[b]
-            key = (r, p)
-            if key not in node:
-                node[key] = counter[0]
-                counter[0] += 1
-            return node[key]
-
+    def _edges(
+        self, events: Sequence[PosEvent], start: dict[str, int], need: dict[str, float], nodes: _Nodes
+    ) -> tuple[list[tuple[int, int, float, float]], dict[int, list[int]]]:
+        """The chain edges ``(from, to, lo, hi)`` of the needed stretches and, per barrier, its
+        arrival nodes."""
         chain_edges: list[tuple[int, int, float, float]] = []
         bar_edges: dict[int, list[int]] = {}
         for r, top in need.items():
@@ -362,18 +380,25 @@ class TimingNetwork:
             pts.update(p for rr, p in events if rr == r)
             ordered = sorted(pts)
             for p, q in itertools.pairwise(ordered):
-                np_, nq = node_of(r, p), node_of(r, q)
+                np_, nq = nodes.of(r, p), nodes.of(r, q)
                 st = self.chains[r][int(p)]
                 if q == p + 1 and st.barrier is not None:
                     bar_edges.setdefault(st.barrier, []).append(np_)
-                    nq = node_of(r, q)
                 else:
                     lo = _interp(self._plo[r], q) - _interp(self._plo[r], p)
                     hi = _interp(self._phi[r], q) - _interp(self._phi[r], p)
                     chain_edges.append((np_, nq, lo, hi))
+        return chain_edges, bar_edges
+
+    def _reduce(self, events: Sequence[PosEvent]) -> _Reduced:
+        """The distance graph over the origin, the needed barriers and ``events``."""
+        start, origin = self._origin(events)
+        need = self._needed(events, start)
+        nodes = _Nodes(self.chains, start)
+        chain_edges, bar_edges = self._edges(events, start, need, nodes)
         for ev in events:
-            node[ev] = node_of(*ev)
-        n = counter[0]
+            nodes.node[ev] = nodes.of(*ev)
+        n = nodes.count
         v = np.full((n, n), INF)
         s = np.zeros((n, n), dtype=np.bool_)
         np.fill_diagonal(v, 0.0)
@@ -383,14 +408,14 @@ class TimingNetwork:
             v[a, b_] = min(v[a, b_], -lo)
         barriers: list[tuple[int, list[int]]] = []
         for b in sorted(bar_edges, key=self._rank.__getitem__):
-            rn = rel_node[b]
+            rn = nodes.release[b]
             for an in bar_edges[b]:
                 v[an, rn] = min(v[an, rn], 0.0)  # arrival <= release
             barriers.append((rn, bar_edges[b]))
         # Every event happens at or after the origin (chains have non-negative durations).
         v[0, :] = np.minimum(v[0, :], 0.0)
         dbm = DBM(v, s).canonicalize()
-        return _Reduced(dbm, node, barriers, origin, stats={"nodes": n, "barriers": len(barriers)})
+        return _Reduced(dbm, nodes.node, barriers, origin, stats={"nodes": n, "barriers": len(barriers)})
 
     # --- exact questions ----------------------------------------------------------------------
 

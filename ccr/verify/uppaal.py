@@ -80,10 +80,9 @@ def _ident(name: str, taken: set[str]) -> str:
     return out
 
 
-def build_ta_model(net: TimingNetwork, conflicts: Sequence[Conflict], quantum: float = QUANTUM) -> TAModel:
-    """Group the network's steps into locations cut at segments, barriers and conflict pieces."""
-    taken: set[str] = set()
-    idents = {r: _ident(r, taken) for r in net.robots}
+def _cuts(net: TimingNetwork, conflicts: Sequence[Conflict]) -> dict[str, set[int]]:
+    """Where each robot's chain is cut into locations: at every change of segment, around every
+    barrier and at both ends of every conflict's span."""
     cuts: dict[str, set[int]] = {r: set() for r in net.robots}
     for r in net.robots:
         chain = net.chains[r]
@@ -101,31 +100,43 @@ def build_ta_model(net: TimingNetwork, conflicts: Sequence[Conflict], quantum: f
             cuts[r].add(p1)
             if p2 is not None:
                 cuts[r].add(p2)
+    return cuts
+
+
+def _locations(net: TimingNetwork, r: str, cuts: set[int], quantum: float) -> tuple[list[TALocation], dict[int, int]]:
+    """Robot ``r``'s locations and the location that starts at each cut."""
+    chain = net.chains[r]
+    pts = sorted(p for p in cuts if 0 <= p <= len(chain))
+    if not pts or pts[0] != 0:
+        pts.insert(0, 0)
+    locs: list[TALocation] = []
+    at: dict[int, int] = {}
+    for p, q in itertools.pairwise(pts):
+        at[p] = len(locs)
+        st = chain[p]
+        if st.barrier is not None:
+            locs.append(TALocation(f"W{st.barrier}", "barrier", barrier=st.barrier))
+        else:
+            lo = float(net.lo[r][p:q].sum())
+            hi = float(net.hi[r][p:q].sum())
+            # Outward rounding: the integer model contains every real timing.
+            lo_q = max(0, math.floor(lo / quantum + 1e-9))
+            hi_q = math.ceil(hi / quantum - 1e-9)
+            locs.append(TALocation(f"L{len(locs)}", "timed", lo_q, max(hi_q, lo_q)))
+    at[len(chain)] = len(locs)
+    locs.append(TALocation("Done", "done"))
+    return locs, at
+
+
+def build_ta_model(net: TimingNetwork, conflicts: Sequence[Conflict], quantum: float = QUANTUM) -> TAModel:
+    """Group the network's steps into locations cut at segments, barriers and conflict pieces."""
+    taken: set[str] = set()
+    idents = {r: _ident(r, taken) for r in net.robots}
+    cuts = _cuts(net, conflicts)
     chains: dict[str, list[TALocation]] = {}
     loc_at: dict[str, dict[int, int]] = {}
     for r in net.robots:
-        chain = net.chains[r]
-        pts = sorted(p for p in cuts[r] if 0 <= p <= len(chain))
-        if not pts or pts[0] != 0:
-            pts.insert(0, 0)
-        locs: list[TALocation] = []
-        at: dict[int, int] = {}
-        for p, q in itertools.pairwise(pts):
-            at[p] = len(locs)
-            st = chain[p]
-            if st.barrier is not None:
-                locs.append(TALocation(f"W{st.barrier}", "barrier", barrier=st.barrier))
-            else:
-                lo = float(net.lo[r][p:q].sum())
-                hi = float(net.hi[r][p:q].sum())
-                # Outward rounding: the integer model contains every real timing.
-                lo_q = max(0, math.floor(lo / quantum + 1e-9))
-                hi_q = math.ceil(hi / quantum - 1e-9)
-                locs.append(TALocation(f"L{len(locs)}", "timed", lo_q, max(hi_q, lo_q)))
-        at[len(chain)] = len(locs)
-        locs.append(TALocation("Done", "done"))
-        chains[r] = locs
-        loc_at[r] = at
+        chains[r], loc_at[r] = _locations(net, r, cuts[r], quantum)
     out_conf: list[tuple[int, str, list[str], str, list[str]]] = []
 
     def span_locs(r: str, p1: int, p2: int | None) -> list[str]:

@@ -1,0 +1,214 @@
+"""Step 3 of the timing analysis: the candidate search for one pair of robots.
+
+Piece pairs whose possible occupancy windows ``[earliest entry, latest exit]`` overlap and whose
+boxes intersect are candidates.  Each candidate is examined at its leaves (cells) whose boxes
+meet, closest in planned time first, and decided exactly on the temporal network; one confirmed
+leaf pair proves the candidate (a :class:`Hit`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ccr.verify.footprint import FloatArray, rect_separation
+from ccr.verify.stn import PosSpan, Span, TimingNetwork, Witness
+from ccr.verify.timing.near_miss import near_miss
+from ccr.verify.timing.network import CELL_TIME
+from ccr.verify.timing.nominal import NominalGeometry
+from ccr.verify.timing.pieces import Leaves, RobotPieces, Side
+
+__all__ = ["Hit", "pair_hits"]
+
+IntArray = npt.NDArray[np.int64]
+
+#: Leaf pairs tested with separating axes at once (bounds the temporary arrays).
+_SAT_CHUNK = 100_000
+
+
+@dataclass
+class Hit:
+    """A confirmed conflict of two robots' pieces ``ia`` and ``ib``: the leaf spans, their
+    planned times and an admissible timing that puts them at the same place at once."""
+
+    a: str
+    b: str
+    ia: int  # piece indices (episode merging)
+    ib: int
+    span_a: Span
+    span_b: Span
+    ta: tuple[float, float]
+    tb: tuple[float, float]
+    witness: Witness
+    # Positions for the drift bisection: the cells' boundaries, or points inside them (near misses).
+    pos_a: PosSpan | None = None
+    pos_b: PosSpan | None = None
+    near: bool = False
+
+
+def _candidates(ma: RobotPieces, mb: RobotPieces, net: TimingNetwork) -> list[tuple[int, int]]:
+    """Piece pairs whose possible windows overlap and whose boxes intersect."""
+    early, late = net.earliest.boundary, net.latest.boundary
+
+    def windows(m: RobotPieces) -> tuple[FloatArray, FloatArray]:
+        e = np.array([early[m.name][p.span[0]] for p in m.pieces])
+        lt = np.array([late[m.name][p.span[1]] if p.span[1] is not None else np.inf for p in m.pieces])
+        return e, lt
+
+    ea, la = windows(ma)
+    eb, lb = windows(mb)
+    # Windows are non-decreasing along a chain, so B's partners of each A piece are a range.
+    jlo = np.searchsorted(lb, ea, side="right")
+    jhi = np.searchsorted(eb, la, side="left")
+    cnt = np.maximum(jhi - jlo, 0)
+    if cnt.sum() == 0:
+        return []
+    ia = np.repeat(np.arange(len(ea)), cnt)
+    offs = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    ib = np.repeat(jlo, cnt) + offs
+    ba, bb = ma.boxes, mb.boxes
+    mina, maxa = ba.min(axis=1), ba.max(axis=1)
+    minb, maxb = bb.min(axis=1), bb.max(axis=1)
+    keep = (
+        (mina[ia, 0] <= maxb[ib, 0])
+        & (minb[ib, 0] <= maxa[ia, 0])
+        & (mina[ia, 1] <= maxb[ib, 1])
+        & (minb[ib, 1] <= maxa[ia, 1])
+    )
+    ia, ib = ia[keep], ib[keep]
+    if len(ia) == 0:
+        return []
+    sep = rect_separation(ba[ia], bb[ib])
+    hit = sep <= 0.0
+    return list(zip(ia[hit].tolist(), ib[hit].tolist(), strict=True))
+
+
+def _leaf_pairs(la: Leaves, lb: Leaves, ia: IntArray, ib: IntArray) -> tuple[IntArray, IntArray, IntArray]:
+    """Leaf pairs of the candidate piece pairs whose boxes meet: (candidate, leaf of a, leaf of b)."""
+    na = la.piece_hi[ia] - la.piece_lo[ia]
+    nb = lb.piece_hi[ib] - lb.piece_lo[ib]
+    cnt = na * nb
+    total = int(cnt.sum())
+    cand = np.repeat(np.arange(len(ia)), cnt)
+    off = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    xa = la.piece_lo[ia][cand] + off // nb[cand]
+    xb = lb.piece_lo[ib][cand] + off % nb[cand]
+    keep = (
+        (la.lo[xa, 0] <= lb.hi[xb, 0])
+        & (lb.lo[xb, 0] <= la.hi[xa, 0])
+        & (la.lo[xa, 1] <= lb.hi[xb, 1])
+        & (lb.lo[xb, 1] <= la.hi[xa, 1])
+    )
+    cand, xa, xb = cand[keep], xa[keep], xb[keep]
+    hit = np.zeros(len(cand), dtype=np.bool_)
+    for k in range(0, len(cand), _SAT_CHUNK):
+        sl = slice(k, k + _SAT_CHUNK)
+        hit[sl] = rect_separation(la.boxes[xa[sl]], lb.boxes[xb[sl]]) <= 0.0
+    return cand[hit], xa[hit], xb[hit]
+
+
+@dataclass(frozen=True)
+class _Pair:
+    """The two robots under examination and the leaf pairs of their candidates, sorted by
+    candidate and then by planned gap (closest first)."""
+
+    a: RobotPieces
+    b: RobotPieces
+    net: TimingNetwork
+    geo: NominalGeometry
+    stats: dict[str, float]
+    xa: IntArray
+    xb: IntArray
+    gap: FloatArray
+    a_first: npt.NDArray[np.bool_]
+
+    def sides(self, r: int) -> tuple[Side, Side]:
+        """Both robots' sides of leaf pair ``r``."""
+        net = self.net
+        sa = Side(self.a.name, self.a.leaves, int(self.xa[r]), net.nominal.boundary[self.a.name])
+        sb = Side(self.b.name, self.b.leaves, int(self.xb[r]), net.nominal.boundary[self.b.name])
+        return sa, sb
+
+
+def _near_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
+    """Leaf pairs closer in planned time than a cell: below the cell model's resolution, decided
+    inside the cells (closest first), unless the robots touch there in the plan."""
+    a, b = pair.a.name, pair.b.name
+    for r in rows[pair.gap[rows] < CELL_TIME - 1e-9]:
+        sa, sb = pair.sides(int(r))
+        if not sa.moving and not sb.moving:
+            continue  # both standing where their boxes meet: a contact of the plan, if any
+        ta, tb = sa.times(), sb.times()
+        t_lo = max(ta[0], tb[0])
+        t_hi = min(ta[1], tb[1])
+        if t_hi > t_lo + 1e-9 and pair.geo.touch(a, b, t_lo, t_hi):
+            continue  # they touch in the plan: geometry's ``collision``
+        pair.stats["near_misses"] += 1
+        got = near_miss(pair.net, pair.geo, sa, sb, pair.stats)
+        if got is not None:
+            return Hit(a, b, pia, pib, sa.span(), sb.span(), got.ta, got.tb, got.witness, got.pos_a, got.pos_b, True)
+    return None
+
+
+def _apart_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
+    """Leaf pairs at least a cell apart in planned time, decided exactly on the network.
+
+    When one pair cannot overlap, no pair further apart in the same order can (the first robot's
+    earlier cells end earlier, the second's later cells start later), so those are skipped.
+    """
+    apart = rows[pair.gap[rows] >= CELL_TIME - 1e-9]
+    alive = np.ones(len(apart), dtype=np.bool_)
+    fa, ja, jb = pair.a_first[apart], pair.xa[apart], pair.xb[apart]
+    while True:
+        live = np.flatnonzero(alive)
+        if live.size == 0:
+            return None
+        k = int(live[0])
+        sa, sb = pair.sides(int(apart[k]))
+        pair.stats["queries"] += 1
+        wit = pair.net.can_overlap(sa.robot, sa.span(), sb.robot, sb.span())
+        if wit is not None:
+            return Hit(sa.robot, sb.robot, pia, pib, sa.span(), sb.span(), sa.times(), sb.times(), wit)
+        if fa[k]:
+            alive &= ~(fa & (ja <= ja[k]) & (jb >= jb[k]))
+        else:
+            alive &= ~(~fa & (ja >= ja[k]) & (jb <= jb[k]))
+        alive[k] = False
+
+
+def pair_hits(
+    ma: RobotPieces, mb: RobotPieces, net: TimingNetwork, geo: NominalGeometry, stats: dict[str, float]
+) -> list[Hit]:
+    """The confirmed conflicts of two robots: one per candidate piece pair at most.
+
+    Cells that overlap in planned time are near misses (:func:`~.near_miss.near_miss`) unless the
+    robots touch there in the plan (geometry's ``collision``); cells apart in planned time are
+    decided exactly.
+    """
+    cands = _candidates(ma, mb, net)
+    stats["candidates"] += len(cands)
+    if not cands:
+        return []
+    ia = np.array([c[0] for c in cands], dtype=np.int64)
+    ib = np.array([c[1] for c in cands], dtype=np.int64)
+    la, lb = ma.leaves, mb.leaves
+    cand, xa, xb = _leaf_pairs(la, lb, ia, ib)
+    g_ab = lb.t0[xb] - la.t1[xa]
+    g_ba = la.t0[xa] - lb.t1[xb]
+    gap = np.maximum(g_ab, g_ba)
+    a_first = g_ab >= g_ba
+    order = np.lexsort((gap, cand))
+    cand = cand[order]
+    pair = _Pair(ma, mb, net, geo, stats, xa[order], xb[order], gap[order], a_first[order])
+    cuts = np.flatnonzero(np.diff(cand)) + 1
+    hits: list[Hit] = []
+    for lo_i, hi_i in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(cand)]]), strict=True):
+        c = int(cand[lo_i])
+        pia, pib = int(ia[c]), int(ib[c])
+        rows = np.arange(lo_i, hi_i)
+        found = _near_hit(pair, rows, pia, pib) or _apart_hit(pair, rows, pia, pib)
+        if found is not None:
+            hits.append(found)
+    return hits

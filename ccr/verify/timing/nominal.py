@@ -1,0 +1,69 @@
+"""The plan's own geometry as the timing analysis asks about it: exact boxes over planned
+windows and the contacts at equal planned times, which are the geometric checker's business.
+
+``touch`` runs the geometric checker's own episode search (:func:`~ccr.verify.episodes.pair_episodes`
+on exact footprint distances with its motion bound) on the window asked about, so timing leaves
+out exactly the contacts that geometry reports as ``collision``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ccr.schedule import Plan
+from ccr.verify.episodes import pair_episodes
+from ccr.verify.footprint import FloatArray
+from ccr.verify.motion import RobotMotion, plan_grid
+
+__all__ = ["NominalGeometry"]
+
+
+class NominalGeometry:
+    """Exact footprints on demand, and the nominal contacts of robot pairs (checked only on the
+    windows asked about, not the whole show a second time)."""
+
+    def __init__(self, plan: Plan, clearance: float) -> None:
+        self.plan = plan
+        self.clearance = clearance
+        self.grid = plan_grid(plan)
+        self._motions: dict[str, RobotMotion] = {}
+
+    def motion(self, robot: str) -> RobotMotion:
+        """The geometric checker's view of one robot (built once)."""
+        m = self._motions.get(robot)
+        if m is None:
+            m = self._motions[robot] = RobotMotion(self.plan.robot(robot), self.grid, self.clearance)
+        return m
+
+    def touch(self, a: str, b: str, t0: float, t1: float) -> bool:
+        """Do ``a`` and ``b`` come closer than the clearance at some equal planned time in [t0, t1]?"""
+        grid = self.grid
+        n = grid.size
+        if n < 2:
+            return False
+        s0 = max(0, int(np.searchsorted(grid, t0, side="right")) - 1)
+        s1 = min(n - 1, int(np.searchsorted(grid, min(t1, float(grid[-1])), side="left")))
+        s1 = max(s1, min(s0 + 1, n - 1))
+        return bool(pair_episodes(self.motion(a), self.motion(b), s0, s1, self.clearance))
+
+    def box(self, robot: str, t0: float, t1: float, moving: bool) -> FloatArray:
+        """An oriented box (1, 4, 2) holding the robot's inflated footprint over [t0, t1].
+
+        Sampled at both ends and the middle; the motion bound of the geometric checker between
+        samples, halved, covers the poses in between (a point that moves at most ``d`` stays
+        within ``d / 2`` of one of the two end points).
+        """
+        m = self.motion(robot)
+        times = np.array([t0, 0.5 * (t0 + t1), t1]) if moving and t1 > t0 else np.array([t0])
+        c = m.corners_at(times, self.clearance / 2.0)
+        margin = 0.5 * float(m.delta_between(times[:-1], times[1:]).max()) if times.size > 1 else 0.0
+        mid = c[c.shape[0] // 2]
+        u = mid[0] - mid[1]
+        u = u / max(float(np.linalg.norm(u)), 1e-12)
+        v = np.array([u[1], -u[0]])
+        pu = c.reshape(-1, 2) @ u
+        pv = c.reshape(-1, 2) @ v
+        u0, u1 = pu.min() - margin, pu.max() + margin
+        v0, v1 = pv.min() - margin, pv.max() + margin
+        pts = [(u1, v0), (u0, v0), (u0, v1), (u1, v1)]
+        return np.array([[[cu * u[0] + cv * v[0], cu * u[1] + cv * v[1]] for cu, cv in pts]])

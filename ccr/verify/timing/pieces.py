@@ -1,0 +1,329 @@
+"""Step 2 of the timing analysis: each robot's trajectory cut into pieces, with their boxes.
+
+A new piece starts when the robot has travelled half the smaller side of its footprint, turned
+:data:`PIECE_ROTATION` degrees, or driven :data:`PIECE_TIME` seconds; a piece is whole cells of
+the chain (:mod:`.network`).  Standing at a barrier and resting after the last segment are
+pieces of their own.  Each piece's swept footprint is over-approximated by an oriented box
+(aligned with its middle heading, containing every sampled footprint plus half the largest
+corner motion between samples), inflated by ``clearance / 2``.  The *leaves* of a piece are its
+cells (a barrier stand and the rest are one leaf each), each with its own box.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from ccr.schedule import RobotPlan
+from ccr.verify.footprint import FloatArray, footprint_corners
+from ccr.verify.stn import PosSpan, Span, TimingNetwork
+from ccr.verify.timing.network import RobotChain
+
+__all__ = [
+    "PIECE_ROTATION",
+    "PIECE_TIME",
+    "Leaves",
+    "Piece",
+    "PieceKind",
+    "RobotPieces",
+    "Side",
+    "boxes_of",
+    "robot_pieces",
+]
+
+IntArray = npt.NDArray[np.int64]
+
+#: Longest piece (s) and largest turn within one piece (degrees).
+PIECE_TIME = 1.0
+PIECE_ROTATION = 20.0
+
+PieceKind = Literal["move", "wait", "barrier", "rest"]
+
+
+@dataclass(frozen=True, slots=True)
+class Piece:
+    """A stretch of one robot's show: chain boundaries ``span``, geometry samples ``samples``.
+
+    ``segment`` is the plan segment it belongs to (for ``barrier`` and ``rest``: the segment
+    before it, ``-1`` if none); ``t0``/``t1`` are planned times (``t1 = inf`` for ``rest``).
+    """
+
+    robot: str
+    index: int
+    span: Span
+    samples: tuple[int, int]
+    cells: tuple[int, int]
+    kind: PieceKind
+    segment: int
+    barrier: int | None
+    t0: float
+    t1: float
+
+
+@dataclass(frozen=True)
+class Leaves:
+    """The finest units of a robot's chain, in chain order: every cell of a move or a wait, and
+    each barrier stand and the final rest (whole).  ``piece_lo[i]:piece_hi[i]`` are piece
+    ``i``'s leaves.  Boxes are per leaf, so a piece pair meets in space at the leaf level when some
+    pair of their leaves' boxes does: the union of the leaf boxes covers the piece's swept area
+    more tightly than the piece's own box."""
+
+    span0: IntArray
+    span1: IntArray  # -1: for ever (the rest)
+    s0: IntArray
+    s1: IntArray
+    t0: FloatArray
+    t1: FloatArray
+    move: npt.NDArray[np.bool_]
+    boxes: FloatArray
+    lo: FloatArray  # axis-aligned bounds of the boxes
+    hi: FloatArray
+    piece_lo: IntArray
+    piece_hi: IntArray
+
+
+@dataclass(frozen=True)
+class _Samples:
+    """Geometry samples along a robot's nominal chain."""
+
+    t: FloatArray
+    #: The sample index of each chain boundary.
+    at_boundary: IntArray
+    #: Footprint corners (n, 4, 2), inflated by half the clearance.
+    corners: FloatArray
+    heading: FloatArray
+    xy: FloatArray
+
+
+@dataclass(frozen=True)
+class RobotPieces:
+    """One robot's chain cut into pieces and leaves, with their boxes."""
+
+    chain: RobotChain
+    pieces: tuple[Piece, ...]
+    #: One oriented box (4, 2) per piece.
+    boxes: FloatArray
+    leaves: Leaves
+
+    @property
+    def name(self) -> str:
+        """The robot's name."""
+        return self.chain.name
+
+    @property
+    def plan(self) -> RobotPlan:
+        """The robot's part of the plan."""
+        return self.chain.plan
+
+
+def _sample(chain: RobotChain, net: TimingNetwork, dt: float, clearance: float) -> _Samples:
+    """Geometry samples along the nominal chain: every ``dt`` inside each timed step."""
+    tb = net.nominal.boundary[chain.name]
+    ts: list[float] = [float(tb[0])]
+    bnd = np.zeros(len(chain.steps) + 1, dtype=np.int64)
+    for k, tag in enumerate(chain.tags):
+        t0, t1 = float(tb[k]), float(tb[k + 1])
+        if tag[0] == "move" and t1 > t0:
+            n = max(1, math.ceil((t1 - t0) / dt - 1e-9))
+            ts.extend(np.linspace(t0, t1, n + 1)[1:].tolist())
+        elif t1 > t0:
+            ts.append(t1)
+        bnd[k + 1] = len(ts) - 1
+    sample_t = np.array(ts)
+    st = chain.plan.state_at(sample_t)
+    corners = footprint_corners(chain.plan.decl.type, st.x, st.y, st.heading, clearance / 2.0)
+    return _Samples(sample_t, bnd, corners, np.asarray(st.heading, dtype=np.float64), np.stack([st.x, st.y], -1))
+
+
+def _cut(chain: RobotChain, smp: _Samples, net: TimingNetwork) -> list[Piece]:
+    """Pieces of whole cells by distance, rotation and time; barrier stands; the final rest."""
+    rtype = chain.plan.decl.type
+    max_dist = 0.5 * min(rtype.footprint.length, rtype.footprint.width)
+    tb = net.nominal.boundary[chain.name]
+    step_len = np.zeros(len(smp.t))
+    step_len[1:] = np.linalg.norm(np.diff(smp.xy, axis=0), axis=1)
+    step_rot = np.zeros(len(smp.t))
+    step_rot[1:] = np.abs(np.diff(smp.heading))
+    cum_len = np.cumsum(step_len)
+    cum_rot = np.cumsum(step_rot)
+    pieces: list[Piece] = []
+    cell_of_step = {int(s): c for c, s in enumerate(chain.cell_step)}
+    bnd = smp.at_boundary
+
+    def add(kind: PieceKind, p1: int, p2: int | None, seg: int, bar: int | None) -> None:
+        s1 = int(bnd[p1])
+        s2 = int(bnd[p2]) if p2 is not None else s1
+        c1 = cell_of_step.get(p1, -1)
+        c2 = c1 + (p2 - p1) if (p2 is not None and c1 >= 0) else c1
+        t1 = float(tb[p2]) if p2 is not None else math.inf
+        pieces.append(Piece(chain.name, len(pieces), (p1, p2), (s1, s2), (c1, c2), kind, seg, bar, float(tb[p1]), t1))
+
+    k = 0
+    n = len(chain.steps)
+    while k < n:
+        kind, which = tag = chain.tags[k]
+        if kind == "barrier":
+            add("barrier", k, k + 1, chain.seg_of_step[k], which)
+            k += 1
+            continue
+        if kind == "wait":
+            add("wait", k, k + 1, which, None)
+            k += 1
+            continue
+        start = k
+        while k < n and chain.tags[k] == tag:
+            k += 1
+            s0, s1 = int(bnd[start]), int(bnd[k])
+            last = k >= n or chain.tags[k] != tag
+            if (
+                last
+                or cum_len[s1] - cum_len[s0] >= max_dist
+                or cum_rot[s1] - cum_rot[s0] >= PIECE_ROTATION
+                or tb[k] - tb[start] >= PIECE_TIME - 1e-9
+            ):
+                add("move", start, k, which, None)
+                start = k
+    add("rest", n, None, len(chain.plan.segments) - 1, None)
+    return pieces
+
+
+def _boxes(smp: _Samples, ranges: Sequence[tuple[int, int]]) -> FloatArray:
+    """Oriented boxes (k, 4, 2) containing the swept footprint over sample ranges (inclusive)."""
+    if not ranges:
+        return np.empty((0, 4, 2))
+    arr = np.asarray(ranges, dtype=np.int64).reshape(-1, 2)
+    return boxes_of(smp.corners, smp.heading, arr[:, 0], arr[:, 1])
+
+
+#: Sample-index rows processed at once by :func:`_boxes_of` (bounds the padded arrays).
+_BOX_CHUNK = 200_000
+
+
+def boxes_of(corners: FloatArray, heading: FloatArray, a: IntArray, b: IntArray) -> FloatArray:
+    """Oriented boxes (k, 4, 2) containing the swept footprint over sample ranges ``a[i]..b[i]``
+    (inclusive) of ``corners`` (n, 4, 2).
+
+    Ranges are padded to a common length by repeating their last sample, which changes neither
+    the extent of the projections nor the largest motion between consecutive samples.  Each box
+    is aligned with the range's middle heading; half the largest corner motion between samples
+    covers the footprint between them (a point moving along a short arc stays within half its
+    length of an end sample).
+    """
+    out = np.empty((len(a), 4, 2))
+    if len(a) == 0:
+        return out
+    length = b - a + 1
+    order = np.argsort(length, kind="stable")
+    start = 0
+    while start < len(order):
+        width = int(length[order[min(len(order) - 1, start)]])
+        take = max(1, _BOX_CHUNK // max(width, 1))
+        # Rows of similar length together, so the padding stays small.
+        idx_rows = order[start : start + take]
+        width = int(length[idx_rows].max())
+        idx = np.minimum(a[idx_rows, None] + np.arange(width)[None, :], b[idx_rows, None])
+        c = corners[idx]  # (k, w, 4, 2)
+        h = np.radians(heading[(a[idx_rows] + b[idx_rows]) // 2])
+        u = np.stack([np.sin(h), np.cos(h)], -1)
+        v = np.stack([np.cos(h), -np.sin(h)], -1)
+        pu = np.einsum("kwcd,kd->kwc", c, u)
+        pv = np.einsum("kwcd,kd->kwc", c, v)
+        if width > 1:
+            disp = np.linalg.norm(np.diff(c, axis=1), axis=-1).max(axis=(1, 2))
+            margin = np.where(length[idx_rows] > 1, 0.5 * 1.05 * disp + 1e-6, 0.0)
+        else:
+            margin = np.zeros(len(idx_rows))
+        u0 = pu.min(axis=(1, 2)) - margin
+        u1 = pu.max(axis=(1, 2)) + margin
+        v0 = pv.min(axis=(1, 2)) - margin
+        v1 = pv.max(axis=(1, 2)) + margin
+        cu = np.stack([u1, u0, u0, u1], -1)
+        cv = np.stack([v0, v0, v1, v1], -1)
+        out[idx_rows] = cu[..., None] * u[:, None, :] + cv[..., None] * v[:, None, :]
+        start += take
+    return out
+
+
+def _leaves(pieces: Sequence[Piece], smp: _Samples, tb: FloatArray) -> Leaves:
+    """Cells of every piece (a barrier stand and the rest are one leaf each), with their boxes."""
+    sp0: list[int] = []
+    sp1: list[int] = []
+    mv: list[bool] = []
+    plo: list[int] = []
+    phi: list[int] = []
+    for p in pieces:
+        plo.append(len(sp0))
+        if p.kind in ("move", "wait"):
+            assert p.span[1] is not None
+            for k in range(p.span[0], p.span[1]):
+                sp0.append(k)
+                sp1.append(k + 1)
+                mv.append(p.kind == "move")
+        else:
+            sp0.append(p.span[0])
+            sp1.append(-1 if p.span[1] is None else p.span[1])
+            mv.append(False)
+        phi.append(len(sp0))
+    span0 = np.array(sp0, dtype=np.int64)
+    span1 = np.array(sp1, dtype=np.int64)
+    s0 = smp.at_boundary[span0]
+    s1 = np.where(span1 >= 0, smp.at_boundary[np.maximum(span1, 0)], s0)
+    t0 = tb[span0]
+    t1 = np.where(span1 >= 0, tb[np.maximum(span1, 0)], np.inf)
+    boxes = boxes_of(smp.corners, smp.heading, s0, s1)
+    return Leaves(
+        span0, span1, s0, s1, t0, t1, np.array(mv, dtype=np.bool_), boxes, boxes.min(axis=1), boxes.max(axis=1),
+        np.array(plo, dtype=np.int64), np.array(phi, dtype=np.int64),
+    )
+
+
+def robot_pieces(chain: RobotChain, net: TimingNetwork, dt: float, clearance: float) -> RobotPieces:
+    """Sample ``chain`` every ``dt`` along its nominal timing and cut it into pieces and leaves."""
+    smp = _sample(chain, net, dt, clearance)
+    pieces = _cut(chain, smp, net)
+    boxes = _boxes(smp, [p.samples for p in pieces])
+    return RobotPieces(chain, tuple(pieces), boxes, _leaves(pieces, smp, net.nominal.boundary[chain.name]))
+
+
+@dataclass(frozen=True)
+class Side:
+    """One robot's side of a leaf pair: which robot, its leaf, where it is in the chain."""
+
+    robot: str
+    leaves: Leaves
+    leaf: int
+    bounds: FloatArray  # nominal boundary times of its chain
+
+    @property
+    def moving(self) -> bool:
+        """True for a cell of a move (it drifts, and its footprint moves)."""
+        return bool(self.leaves.move[self.leaf])
+
+    def span(self) -> Span:
+        """The leaf's chain boundaries (``None``: for ever)."""
+        s1 = int(self.leaves.span1[self.leaf])
+        return (int(self.leaves.span0[self.leaf]), None if s1 < 0 else s1)
+
+    def times(self) -> tuple[float, float]:
+        """The leaf's planned times (``inf`` at the end of the rest)."""
+        return float(self.leaves.t0[self.leaf]), float(self.leaves.t1[self.leaf])
+
+    def positions(self, t0: float, t1: float) -> PosSpan:
+        """Chain positions of a planned sub-interval of the leaf (a move cell drifts evenly)."""
+        p0, p1 = self.span()
+        if not self.moving or p1 is None:
+            return (float(p0), None if p1 is None else float(p1))
+        c0, c1 = float(self.bounds[p0]), float(self.bounds[p1])
+        d = c1 - c0
+        if d <= 0.0:
+            return (float(p0), float(p1))
+
+        def at(t: float) -> float:
+            return p0 + min(1.0, max(0.0, (t - c0) / d))
+
+        return (at(t0), at(t1))
