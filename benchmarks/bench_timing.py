@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ccr.compile import compile_source
 from ccr.verify.stn import Step, TimingNetwork
 from ccr.verify.timing import analyze_timing
-from ccr.verify.zones import explore
+from tests.verify.zones import explore
 
 
 def show_source(n_robots: int, n_instructions: int, seed: int = 1, sync_every: int = 25) -> str:

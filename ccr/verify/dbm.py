@@ -6,14 +6,16 @@ or not (``<=``).  Bounds are kept as two numpy arrays (values and a strictness m
 operations are vectorised: closure is Floyd-Warshall with ``k`` outermost, a single new constraint
 is folded in with the O(n^2) update of the same paper.
 
+The temporal network (``stn.py``) needs the canonical form and constraints; the zone operations
+of timed-automata exploration (delay, reset, inclusion, extrapolation) live with the test suite's
+reference zone checker (``tests/verify/zones.py``).
+
 Times are floats (seconds).  Sums of the constants of a CCR show are exact enough that a tolerance
 of :data:`EPS` decides ties: two bounds closer than ``EPS`` are equal, and a bound counts as tighter
 only when it is so by more than ``EPS`` or by strictness.
 """
 
 from __future__ import annotations
-
-from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -60,7 +62,8 @@ def close(v: FloatArray, s: BoolArray) -> bool:
 
 
 class DBM:
-    """A zone over ``n`` clocks (index 0 is the constant 0), kept canonical by every operation.
+    """Difference bounds over ``n`` variables (index 0 is the constant 0), kept canonical by
+    every operation: the distance graphs of the temporal network (:mod:`ccr.verify.stn`).
 
     ``empty`` is set once an operation finds the zone empty; the arrays are then meaningless.
     """
@@ -71,23 +74,6 @@ class DBM:
         self.v = v
         self.s = s
         self.empty = empty
-
-    # --- construction -------------------------------------------------------------------------
-
-    @classmethod
-    def zero(cls, n_clocks: int) -> DBM:
-        """The zone where every clock is 0 (``n_clocks`` real clocks plus the reference)."""
-        n = n_clocks + 1
-        return cls(np.zeros((n, n)), np.zeros((n, n), dtype=np.bool_))
-
-    @classmethod
-    def universe(cls, n_clocks: int) -> DBM:
-        """All non-negative valuations."""
-        n = n_clocks + 1
-        v = np.full((n, n), INF)
-        v[0, :] = 0.0
-        np.fill_diagonal(v, 0.0)
-        return cls(v, np.zeros((n, n), dtype=np.bool_))
 
     def copy(self) -> DBM:
         """An independent copy."""
@@ -104,17 +90,6 @@ class DBM:
         """Close in place (Floyd-Warshall); marks the zone empty if inconsistent."""
         if not self.empty and not close(self.v, self.s):
             self.empty = True
-        return self
-
-    def is_empty(self) -> bool:
-        """Emptiness: set by the operations that can make a canonical zone empty."""
-        return self.empty
-
-    def up(self) -> DBM:
-        """Delay (the future): drop every upper bound ``x_i - x_0``; canonical stays canonical."""
-        if not self.empty:
-            self.v[1:, 0] = INF
-            self.s[1:, 0] = False
         return self
 
     def constrain(self, i: int, j: int, c: float, strict: bool = False) -> DBM:
@@ -138,69 +113,6 @@ class DBM:
         v[better] = cv[better]
         s[better] = cs[better]
         return self
-
-    def reset(self, x: int, value: float = 0.0) -> DBM:
-        """``x := value``: clock ``x`` takes the reference's bounds shifted by ``value``."""
-        if self.empty:
-            return self
-        v, s = self.v, self.s
-        v[x, :] = value + v[0, :]
-        s[x, :] = s[0, :]
-        v[:, x] = v[:, 0] - value
-        s[:, x] = s[:, 0]
-        v[x, x] = 0.0
-        s[x, x] = False
-        return self
-
-    def includes(self, other: DBM) -> bool:
-        """``other`` is a subset of this zone (both canonical): entrywise comparison."""
-        if other.empty:
-            return True
-        if self.empty:
-            return False
-        return not bool(less_bound(self.v, self.s, other.v, other.s).any())
-
-    def extrapolate(self, k: Sequence[float]) -> DBM:
-        """k-normalisation: forget bounds beyond each clock's largest constant ``k[i]``.
-
-        Entries above ``(k_i, <=)`` become ``inf``; entries below ``(-k_j, <)`` become
-        ``(-k_j, <)``; then re-close.  ``k[0]`` is 0; ``inf`` disables it for a clock.
-        """
-        if self.empty:
-            return self
-        kk = np.asarray(k, dtype=np.float64)
-        v, s = self.v, self.s
-        above = v > kk[:, None] + EPS
-        below = v < -kk[None, :] - EPS
-        np.fill_diagonal(above, False)
-        np.fill_diagonal(below, False)
-        v[above] = INF
-        s[above] = False
-        lim = np.broadcast_to(-kk[None, :], v.shape)
-        v[below] = lim[below]
-        s[below] = True
-        return self.canonicalize()
-
-    # --- queries ------------------------------------------------------------------------------
-
-    def upper(self, x: int) -> tuple[float, bool]:
-        """The upper bound of clock ``x``: (value, strict)."""
-        return float(self.v[x, 0]), bool(self.s[x, 0])
-
-    def lower(self, x: int) -> tuple[float, bool]:
-        """The lower bound of clock ``x``: (value, strict)."""
-        return float(-self.v[0, x]), bool(self.s[0, x])
-
-    def satisfiable_with(self, i: int, j: int, c: float, strict: bool = False) -> bool:
-        """Whether the zone meets ``x_i - x_j <= c`` (``<``) somewhere, without changing it."""
-        if self.empty:
-            return False
-        tot = self.v[j, i] + c
-        return not (tot < -EPS or (abs(tot) <= EPS and (bool(self.s[j, i]) or strict)))
-
-    def key(self) -> bytes:
-        """Bytes identifying the zone (for hashing equal zones)."""
-        return self.v.tobytes() + self.s.tobytes()
 
     def __repr__(self) -> str:
         rows = []

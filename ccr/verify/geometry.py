@@ -2,12 +2,9 @@
 
 Method (see ``docs/verification.md``, section "Geometry"):
 
-1. **Motion bound.**  Between two show times ``ta < tb`` no point of a robot's footprint moves
-   further than ``delta(ta, tb) = (S(tb) - S(ta)) * (1 + R * K)``, where ``S`` is the distance
-   travelled along the robot's planned paths (the exact profile that ``RobotPlan.state_at``
-   evaluates), ``R`` the footprint radius about the tracked point and ``K`` the largest path
-   curvature in force: the tracked point moves at most the arc length and the heading turns at
-   most ``K`` radians per metre.  Any jump between consecutive segments' poses is added to ``S``.
+1. **Motion bound** (:class:`~ccr.verify.motion.RobotMotion`).  Between two show times
+   ``ta < tb`` no point of a robot's footprint moves further than ``delta(ta, tb)``, from the
+   distance travelled along the planned paths and the largest curvature in force.
 2. **Broad phase (python-fcl).**  Each robot's motion is cut into blocks of samples; each block's
    swept area is bounded by the axis-aligned box of its sampled footprints grown by the block's
    motion bound and half the clearance.  The boxes are stacked in time along z (block ``k``
@@ -19,9 +16,10 @@ Method (see ``docs/verification.md``, section "Geometry"):
    fcl's distance in the tests).  Between two samples the distance cannot dip below
    ``(f(ta) + f(tb) - delta) / 2`` (both robots' bounds added); intervals where that lower
    bound is under the clearance are bisected with ``state_at`` until a contact is found or the
-   bound proves the interval clear (down to :data:`LENGTH_TOLERANCE`).
-4. **Episodes.**  Maximal runs of contact become one diagnostic each; both ends are refined by
-   repeated 16-section on ``state_at`` to a few microseconds.
+   bound proves the interval clear (down to ``episodes.LENGTH_TOLERANCE``).
+4. **Episodes** (:mod:`ccr.verify.episodes`, shared with timing verification).  Maximal runs of
+   contact become one diagnostic each; both ends are refined by repeated 16-section on
+   ``state_at`` to a few microseconds.
 
 Stage edges are checked the same way without a broad phase: a rectangle leaves a half-plane
 exactly when one of its corners does, so the margin ``min over corners and edges`` is exact.

@@ -29,11 +29,6 @@ class BarrierWait:
     last: tuple[str, ...]
     waits: tuple[tuple[str, float, float], ...]
 
-    @property
-    def total_wait(self) -> float:
-        """Robot-seconds spent waiting at this barrier."""
-        return sum(w for _, _, w in self.waits)
-
 
 def barrier_waits(plan: Plan) -> list[BarrierWait]:
     """Per planned barrier, in show order: arrivals, the release time and every robot's wait."""

@@ -27,7 +27,7 @@ def test_barrier_waits() -> None:
     assert first.last == ("Frederik",)
     assert {n: w for n, _, w in first.waits} == pytest.approx({"Nille": 2.5, "Frederik": 0.0})
     assert second.last == ("Nille", "Frederik")
-    assert second.total_wait == pytest.approx(1.0)
+    assert {n: w for n, _, w in second.waits} == pytest.approx({"Nille": 0.0, "Frederik": 0.0, "Mette": 1.0})
 
 
 def test_format_summary() -> None:

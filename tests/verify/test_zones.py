@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ccr.verify.stn import Step, TimingNetwork
-from ccr.verify.zones import explore
+from tests.verify.zones import explore
 
 
 @st.composite

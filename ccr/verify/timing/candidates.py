@@ -45,7 +45,6 @@ class Hit:
     # Positions for the drift bisection: the cells' boundaries, or points inside them (near misses).
     pos_a: PosSpan | None = None
     pos_b: PosSpan | None = None
-    near: bool = False
 
 
 def _candidates(ma: RobotPieces, mb: RobotPieces, net: TimingNetwork) -> list[tuple[int, int]]:
@@ -148,7 +147,7 @@ def _near_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
         pair.stats["near_misses"] += 1
         got = near_miss(pair.net, pair.geo, sa, sb, pair.stats)
         if got is not None:
-            return Hit(a, b, pia, pib, sa.span(), sb.span(), got.ta, got.tb, got.witness, got.pos_a, got.pos_b, True)
+            return Hit(a, b, pia, pib, sa.span(), sb.span(), got.ta, got.tb, got.witness, got.pos_a, got.pos_b)
     return None
 
 

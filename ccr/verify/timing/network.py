@@ -12,16 +12,11 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
-import numpy.typing as npt
-
 from ccr.defaults import DEFAULT_DRIFT
 from ccr.schedule import Plan, RobotPlan
 from ccr.verify.stn import Step, TimingNetwork
 
 __all__ = ["CELL_TIME", "RobotChain", "StepKind", "StepTag", "build_network"]
-
-IntArray = npt.NDArray[np.int64]
 
 #: Longest cell of a move (s): the resolution at which drift is placed along a trajectory.
 CELL_TIME = 0.1
@@ -42,8 +37,6 @@ class RobotChain:
     tags: tuple[StepTag, ...]
     #: The plan segment of each step (a barrier step: the segment before it, ``-1`` if none).
     seg_of_step: tuple[int, ...]
-    #: The chain step of each cell (timed step), in order.
-    cell_step: IntArray
 
 
 def _drift_of(plan: Plan, drift: float) -> dict[str, float]:
@@ -64,7 +57,6 @@ def _robot_chain(plan: Plan, rp: RobotPlan) -> RobotChain:
     steps: list[Step] = []
     tags: list[StepTag] = []
     seg_of: list[int] = []
-    cell_step: list[int] = []
 
     def add(step: Step, tag: StepTag, seg: int) -> None:
         steps.append(step)
@@ -76,16 +68,14 @@ def _robot_chain(plan: Plan, rp: RobotPlan) -> RobotChain:
             add(Step(barrier=b, tag=("barrier", b)), ("barrier", b), i - 1)
         d = max(0.0, ps.t_end - ps.t_start)
         if ps.segment.is_wait:
-            cell_step.append(len(steps))
             add(Step(d, drifts=False, tag=("wait", i)), ("wait", i), i)
             continue
         n = max(1, math.ceil(d / CELL_TIME - 1e-9))
         for _ in range(n):
-            cell_step.append(len(steps))
             add(Step(d / n, tag=("move", i)), ("move", i), i)
     for b in sorted(bars.get(len(rp.segments), ())):
         add(Step(barrier=b, tag=("barrier", b)), ("barrier", b), len(rp.segments) - 1)
-    return RobotChain(name, rp, tuple(steps), tuple(tags), tuple(seg_of), np.array(cell_step, dtype=np.int64))
+    return RobotChain(name, rp, tuple(steps), tuple(tags), tuple(seg_of))
 
 
 def build_network(plan: Plan, drift: float = DEFAULT_DRIFT) -> tuple[TimingNetwork, dict[str, RobotChain]]:

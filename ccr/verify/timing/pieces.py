@@ -50,19 +50,15 @@ class Piece:
     """A stretch of one robot's show: chain boundaries ``span``, geometry samples ``samples``.
 
     ``segment`` is the plan segment it belongs to (for ``barrier`` and ``rest``: the segment
-    before it, ``-1`` if none); ``t0``/``t1`` are planned times (``t1 = inf`` for ``rest``).
+    before it, ``-1`` if none).
     """
 
     robot: str
     index: int
     span: Span
     samples: tuple[int, int]
-    cells: tuple[int, int]
     kind: PieceKind
     segment: int
-    barrier: int | None
-    t0: float
-    t1: float
 
 
 @dataclass(frozen=True)
@@ -75,8 +71,6 @@ class Leaves:
 
     span0: IntArray
     span1: IntArray  # -1: for ever (the rest)
-    s0: IntArray
-    s1: IntArray
     t0: FloatArray
     t1: FloatArray
     move: npt.NDArray[np.bool_]
@@ -152,27 +146,23 @@ def _cut(chain: RobotChain, smp: _Samples, net: TimingNetwork) -> list[Piece]:
     cum_len = np.cumsum(step_len)
     cum_rot = np.cumsum(step_rot)
     pieces: list[Piece] = []
-    cell_of_step = {int(s): c for c, s in enumerate(chain.cell_step)}
     bnd = smp.at_boundary
 
-    def add(kind: PieceKind, p1: int, p2: int | None, seg: int, bar: int | None) -> None:
+    def add(kind: PieceKind, p1: int, p2: int | None, seg: int) -> None:
         s1 = int(bnd[p1])
         s2 = int(bnd[p2]) if p2 is not None else s1
-        c1 = cell_of_step.get(p1, -1)
-        c2 = c1 + (p2 - p1) if (p2 is not None and c1 >= 0) else c1
-        t1 = float(tb[p2]) if p2 is not None else math.inf
-        pieces.append(Piece(chain.name, len(pieces), (p1, p2), (s1, s2), (c1, c2), kind, seg, bar, float(tb[p1]), t1))
+        pieces.append(Piece(chain.name, len(pieces), (p1, p2), (s1, s2), kind, seg))
 
     k = 0
     n = len(chain.steps)
     while k < n:
         kind, which = tag = chain.tags[k]
         if kind == "barrier":
-            add("barrier", k, k + 1, chain.seg_of_step[k], which)
+            add("barrier", k, k + 1, chain.seg_of_step[k])
             k += 1
             continue
         if kind == "wait":
-            add("wait", k, k + 1, which, None)
+            add("wait", k, k + 1, which)
             k += 1
             continue
         start = k
@@ -186,9 +176,9 @@ def _cut(chain: RobotChain, smp: _Samples, net: TimingNetwork) -> list[Piece]:
                 or cum_rot[s1] - cum_rot[s0] >= PIECE_ROTATION
                 or tb[k] - tb[start] >= PIECE_TIME - 1e-9
             ):
-                add("move", start, k, which, None)
+                add("move", start, k, which)
                 start = k
-    add("rest", n, None, len(chain.plan.segments) - 1, None)
+    add("rest", n, None, len(chain.plan.segments) - 1)
     return pieces
 
 
@@ -277,7 +267,7 @@ def _leaves(pieces: Sequence[Piece], smp: _Samples, tb: FloatArray) -> Leaves:
     t1 = np.where(span1 >= 0, tb[np.maximum(span1, 0)], np.inf)
     boxes = boxes_of(smp.corners, smp.heading, s0, s1)
     return Leaves(
-        span0, span1, s0, s1, t0, t1, np.array(mv, dtype=np.bool_), boxes, boxes.min(axis=1), boxes.max(axis=1),
+        span0, span1, t0, t1, np.array(mv, dtype=np.bool_), boxes, boxes.min(axis=1), boxes.max(axis=1),
         np.array(plo, dtype=np.int64), np.array(phi, dtype=np.int64),
     )
 
