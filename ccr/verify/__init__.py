@@ -3,7 +3,7 @@
 - geometry (``geometry.py``, python-fcl): robot against robot at the same time (``collision``,
   error), forbidden areas (``forbidden-area``) and stage edges (``outside-scene``), warnings;
 - limits (``limits.py``): speeds, accelerations and curvature beyond the robot type (``limit``);
-- timing (``timing.py``, temporal networks and zones): places where robots that miss each other
+- timing (``timing/``, temporal networks): places where robots that miss each other
   in the plan can meet when segments run early or late (``drift-collision``), and show-time bounds;
 - the timing model as UPPAAL XML and TChecker text, returned on the report (the CLI writes them).
 

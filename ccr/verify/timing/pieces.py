@@ -32,7 +32,6 @@ __all__ = [
     "PieceKind",
     "RobotPieces",
     "Side",
-    "boxes_of",
     "robot_pieces",
 ]
 
@@ -187,14 +186,14 @@ def _boxes(smp: _Samples, ranges: Sequence[tuple[int, int]]) -> FloatArray:
     if not ranges:
         return np.empty((0, 4, 2))
     arr = np.asarray(ranges, dtype=np.int64).reshape(-1, 2)
-    return boxes_of(smp.corners, smp.heading, arr[:, 0], arr[:, 1])
+    return _boxes_of(smp.corners, smp.heading, arr[:, 0], arr[:, 1])
 
 
 #: Sample-index rows processed at once by :func:`_boxes_of` (bounds the padded arrays).
 _BOX_CHUNK = 200_000
 
 
-def boxes_of(corners: FloatArray, heading: FloatArray, a: IntArray, b: IntArray) -> FloatArray:
+def _boxes_of(corners: FloatArray, heading: FloatArray, a: IntArray, b: IntArray) -> FloatArray:
     """Oriented boxes (k, 4, 2) containing the swept footprint over sample ranges ``a[i]..b[i]``
     (inclusive) of ``corners`` (n, 4, 2).
 
@@ -265,7 +264,7 @@ def _leaves(pieces: Sequence[Piece], smp: _Samples, tb: FloatArray) -> Leaves:
     s1 = np.where(span1 >= 0, smp.at_boundary[np.maximum(span1, 0)], s0)
     t0 = tb[span0]
     t1 = np.where(span1 >= 0, tb[np.maximum(span1, 0)], np.inf)
-    boxes = boxes_of(smp.corners, smp.heading, s0, s1)
+    boxes = _boxes_of(smp.corners, smp.heading, s0, s1)
     return Leaves(
         span0, span1, t0, t1, np.array(mv, dtype=np.bool_), boxes, boxes.min(axis=1), boxes.max(axis=1),
         np.array(plo, dtype=np.int64), np.array(phi, dtype=np.int64),
