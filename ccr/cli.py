@@ -60,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    from ccr.targets.web import command as view_command
+
+    view_command.add_parser(sub)
     return parser
 
 
@@ -167,6 +170,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "compile":
             return _compile(args)
+        if args.command == "view":
+            from ccr.targets.web.command import run as run_view
+
+            return run_view(args)
     except KeyboardInterrupt:
         print("ccr: interrupted", file=sys.stderr)
         return 130

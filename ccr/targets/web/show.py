@@ -1,0 +1,156 @@
+"""Building what the page shows from a script or a plan file, and knowing which files to watch.
+
+A script is compiled in this process (warm imports, the fit cache) and verified; the files it
+read while running (its helper modules, data files it opened) are recorded so that a save to
+any of them recompiles. Helper modules are dropped from ``sys.modules`` after each run, or the
+next compilation would reuse the old import and never see the edit.
+"""
+
+from __future__ import annotations
+
+import contextvars
+import json
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ccr.diagnostics import CCRError, Diagnostic, SrcLoc, error
+from ccr.frontend.srcloc import display_name, is_ccr_file
+from ccr.targets.web.payload import PagePlan, check_plan_document, page_plan, page_plan_from_file
+
+_OPENED: contextvars.ContextVar[set[str] | None] = contextvars.ContextVar("ccr_view_opened", default=None)
+_HOOKED = False
+_WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND
+
+
+@dataclass(frozen=True)
+class Build:
+    """One compilation: the page plan (None when it failed), its errors, the files it read."""
+
+    page: PagePlan | None
+    errors: tuple[Diagnostic, ...]
+    watched: tuple[Path, ...]
+
+
+@dataclass(frozen=True)
+class ShowSource:
+    """A show script (compiled, verified) or a plan.json (shown as it is)."""
+
+    path: Path
+    cache_dir: Path | None = None
+    verify: bool = True
+
+    @property
+    def is_plan(self) -> bool:
+        """True for a plan file (``.json``), False for a script."""
+        return self.path.suffix.lower() == ".json"
+
+    def build(self) -> Build:
+        """Compile (or load) the show; never raises for anything the user can fix."""
+        try:
+            if self.is_plan:
+                return Build(self._load_plan(), (), (self.path,))
+            return self._compile()
+        except CCRError as exc:
+            return Build(None, exc.diagnostics, (self.path,))
+        except Exception as exc:  # a bug in CCR: show it in the page, keep serving the last plan
+            return Build(None, (_internal(exc, self.path),), (self.path,))
+
+    def _load_plan(self) -> PagePlan:
+        shown = display_name(str(self.path))
+        try:
+            doc = json.loads(self.path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError) as exc:
+            raise CCRError(error("script-error", f"cannot read {shown}: {exc}", SrcLoc(shown, 1))) from None
+        except json.JSONDecodeError as exc:
+            raise CCRError(
+                error("script-error", f"{shown} is not JSON: {exc.msg}", SrcLoc(shown, exc.lineno))
+            ) from None
+        problem = check_plan_document(doc)
+        if problem:
+            raise CCRError(error("script-error", f"{shown}: {problem}", SrcLoc(shown, 1)))
+        return page_plan_from_file(doc)
+
+    def _compile(self) -> Build:
+        from ccr.compile import compile_file
+
+        with _reads() as read:
+            try:
+                result = compile_file(self.path, cache_dir=self.cache_dir)
+            except CCRError as exc:
+                return Build(None, exc.diagnostics, self._watch_list(read))
+        found: tuple[Diagnostic, ...] = ()
+        if self.verify:
+            from ccr.verify import verify
+
+            found = verify(result).diagnostics
+        return Build(page_plan(result.plan, found), (), self._watch_list(read))
+
+    def _watch_list(self, read: set[Path]) -> tuple[Path, ...]:
+        script = self.path.resolve()
+        cache = self.cache_dir.resolve() if self.cache_dir else None
+        others = sorted(p for p in read if p != script and (cache is None or cache not in p.parents))
+        return (script, *others)
+
+
+@contextmanager
+def _reads() -> Iterator[set[Path]]:
+    """Collect the user's files read inside the block (modules imported, files opened)."""
+    _install_hook()
+    opened: set[str] = set()
+    before = set(sys.modules)
+    token = _OPENED.set(opened)
+    found: set[Path] = set()
+    try:
+        yield found
+    finally:
+        _OPENED.reset(token)
+        for name in set(sys.modules) - before:
+            file = getattr(sys.modules.get(name), "__file__", None)
+            if file and _is_users(file):
+                found.add(Path(file).resolve())
+                del sys.modules[name]
+        found.update(Path(p).resolve() for p in opened if _is_users(p))
+
+
+def _install_hook() -> None:
+    global _HOOKED
+    if not _HOOKED:
+        sys.addaudithook(_audit)
+        _HOOKED = True
+
+
+def _audit(event: str, args: tuple[Any, ...]) -> None:
+    if event != "open":
+        return
+    opened = _OPENED.get()
+    if opened is None:
+        return
+    path, mode, flags = args
+    if isinstance(mode, str) and any(c in mode for c in "wax+"):
+        return
+    if mode is None and isinstance(flags, int) and flags & _WRITE_FLAGS:
+        return
+    if isinstance(path, (str, os.PathLike)):
+        opened.add(os.fspath(path))
+
+
+def _is_users(file: str | os.PathLike[str]) -> bool:
+    path = os.path.abspath(os.fspath(file))
+    if is_ccr_file(path) or not os.path.isfile(path) or path.endswith(".pyc"):
+        return False
+    installed = {sys.prefix, sys.base_prefix, sys.exec_prefix}
+    return not any(path.startswith(os.path.abspath(p) + os.sep) for p in installed)
+
+
+def _internal(exc: Exception, path: Path) -> Diagnostic:
+    return error(
+        "internal-error",
+        f"CCR failed on this show ({type(exc).__name__}: {exc}); this is a bug in CCR, please report it "
+        "with the script (the page keeps the last good plan)",
+        SrcLoc(display_name(str(path)), 1),
+    )
