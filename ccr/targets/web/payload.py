@@ -97,9 +97,11 @@ def _build(doc: Mapping[str, Any], channels: list[list[FloatArray]], diagnostics
     if n and index[-1] != n - 1:
         index = np.append(index, n - 1)
     block = np.empty((len(channels), len(CHANNELS), index.size), dtype="<f4")
+    heading = CHANNELS.index("heading")
     for r, robot in enumerate(channels):
         for c, values in enumerate(robot):
-            block[r, c] = np.asarray(values)[index]
+            picked = np.asarray(values, dtype=np.float64)[index]
+            block[r, c] = np.mod(picked, 360.0) if c == heading else picked
     meta = {
         "format": "ccr-view",
         "source": doc.get("source", ""),

@@ -78,11 +78,14 @@ class ShowSource:
     def _compile(self) -> Build:
         from ccr.compile import compile_file
 
-        with _reads() as read:
+        failed: CCRError | None = None
+        with _reads() as read:  # filled when the block ends
             try:
                 result = compile_file(self.path, cache_dir=self.cache_dir)
             except CCRError as exc:
-                return Build(None, exc.diagnostics, self._watch_list(read))
+                failed = exc
+        if failed is not None:
+            return Build(None, failed.diagnostics, self._watch_list(read))
         found: tuple[Diagnostic, ...] = ()
         if self.verify:
             from ccr.verify import verify

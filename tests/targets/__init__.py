@@ -1,0 +1,1 @@
+"""Tests of the targets (back ends that read a plan)."""

@@ -1,0 +1,1 @@
+"""Tests of the simulator page and ccr view."""
