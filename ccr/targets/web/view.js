@@ -465,7 +465,7 @@
       let firstNew = null;
       for (const k of active) if (!S.activeLines.has(k)) { const el = lineEl(k); if (el) { el.classList.add("now"); firstNew = firstNew || el; } }
       S.activeLines = active;
-      if (firstNew && S.playing) firstNew.scrollIntoView({ block: "nearest" });
+      if (firstNew) firstNew.scrollIntoView({ block: "nearest" });
     }
   }
 

@@ -29,6 +29,7 @@ class Viewer:
     url: str
     stdout: list[str] = field(default_factory=list)
     stderr: list[str] = field(default_factory=list)
+    readers: list[threading.Thread] = field(default_factory=list)
 
     def get(self, route: str) -> Any:
         """GET a JSON endpoint."""
@@ -64,10 +65,15 @@ class Viewer:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
-                return self.proc.wait(timeout=10)
+                self.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait(timeout=10)
+        for reader in self.readers:  # they end at the pipes' end of file
+            reader.join(timeout=10)
+        for stream in (self.proc.stdout, self.proc.stderr):
+            if stream is not None:
+                stream.close()
         return int(self.proc.returncode)
 
 
@@ -92,14 +98,19 @@ def start_viewer(show: Path, out: Path, *extra: str) -> Viewer:
                 lines.put(line)
 
     assert proc.stdout is not None and proc.stderr is not None
-    threading.Thread(target=drain, args=(proc.stdout, viewer.stdout, True), daemon=True).start()
-    threading.Thread(target=drain, args=(proc.stderr, viewer.stderr, False), daemon=True).start()
+    viewer.readers = [
+        threading.Thread(target=drain, args=(proc.stdout, viewer.stdout, True), daemon=True),
+        threading.Thread(target=drain, args=(proc.stderr, viewer.stderr, False), daemon=True),
+    ]
+    for reader in viewer.readers:
+        reader.start()
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
         try:
             line = lines.get(timeout=0.2)
         except queue.Empty:
             if proc.poll() is not None:
+                viewer.stop()
                 raise AssertionError(f"ccr view exited with {proc.returncode}: {viewer.stderr}") from None
             continue
         found = re.search(r"http://127\.0\.0\.1:\d+/", line)
@@ -107,4 +118,5 @@ def start_viewer(show: Path, out: Path, *extra: str) -> Viewer:
             viewer.url = found.group(0)
             return viewer
     proc.kill()
+    viewer.stop()
     raise AssertionError(f"ccr view printed no address within {START_TIMEOUT_S} s: {viewer.stderr}")
