@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import threading
@@ -10,6 +11,7 @@ import time
 import webbrowser
 from pathlib import Path
 
+from ccr.compile import plan_of
 from ccr.frontend.srcloc import display_name
 from ccr.targets.web.server import ViewServer, ViewState
 from ccr.targets.web.show import Build, ShowSource
@@ -59,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
     if not path.is_file():
         print(f"ccr: error: no show at {shown}: give a script (.py) or a plan file (.json)", file=sys.stderr)
         return 2
-    source = ShowSource(path, None if args.no_cache else Path(args.out) / ".ccr-cache", not args.no_verify)
+    cache = None if args.no_cache else Path(args.out) / ".ccr-cache"
+    source = ShowSource(path, functools.partial(plan_of, cache_dir=cache), cache, not args.no_verify)
     state = ViewState(shown)
     try:
         server = ViewServer(args.port, state)

@@ -26,8 +26,8 @@ from typing import Any
 import numpy as np
 
 from ccr.diagnostics import Diagnostic
-from ccr.optimize.path import FloatArray
-from ccr.timeline.plan import Plan, Samples
+from ccr.ir import FloatArray
+from ccr.schedule import Plan, Samples
 
 #: The channels sent per robot, in this order.
 CHANNELS = ("x", "y", "heading", "v")
@@ -51,7 +51,7 @@ class PagePlan:
 
 
 def page_plan(plan: Plan, diagnostics: Sequence[Diagnostic] = ()) -> PagePlan:
-    """The page form of a compiled plan; ``diagnostics`` are shown beside the plan's own."""
+    """The page form of a plan (compiled or loaded); ``diagnostics`` are shown beside the plan's own."""
     empty = np.zeros(0)
     bare = Samples(empty, empty, empty, empty, empty, empty, empty, empty, empty)
     # plan.to_json() without the samples: the samples go straight from numpy to float32.
@@ -61,32 +61,6 @@ def page_plan(plan: Plan, diagnostics: Sequence[Diagnostic] = ()) -> PagePlan:
     channels = [[getattr(rp.samples, c) for c in CHANNELS] for rp in plan.robots]
     found = [d.to_json() for d in (*plan.diagnostics, *diagnostics)]
     return _build(doc, channels, found)
-
-
-def page_plan_from_file(doc: Mapping[str, Any]) -> PagePlan:
-    """The page form of a plan.json document (as read from a file), with its diagnostics if any."""
-    channels = [
-        [np.asarray(robot["samples"][c], dtype=np.float64) for c in CHANNELS] for robot in doc["robots"]
-    ]
-    stripped = dict(doc)
-    stripped["robots"] = [{k: v for k, v in robot.items() if k != "samples"} for robot in doc["robots"]]
-    return _build(stripped, channels, list(doc.get("diagnostics", [])))
-
-
-def check_plan_document(doc: object) -> str | None:
-    """Why ``doc`` is not a plan.json the page can show, or None when it is."""
-    if not isinstance(doc, dict) or doc.get("format") != "ccr-plan":
-        return 'not a CCR plan (expected "format": "ccr-plan"); give a show script or a plan.json'
-    try:
-        n = {len(r["samples"][c]) for r in doc["robots"] for c in CHANNELS}
-        numbers = [doc["dt"], doc["duration"], doc["scene"]["width"], doc["scene"]["depth"]]
-    except (KeyError, TypeError) as exc:
-        return f"the plan lacks a field the page needs ({exc}); recompile it with `ccr compile`"
-    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in numbers):
-        return "the plan's dt, duration or scene size is not a number; recompile it with `ccr compile`"
-    if len(n) > 1:
-        return "the plan's robots have samples of different lengths; recompile it with `ccr compile`"
-    return None
 
 
 def _build(doc: Mapping[str, Any], channels: list[list[FloatArray]], diagnostics: list[Any]) -> PagePlan:

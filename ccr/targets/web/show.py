@@ -9,18 +9,20 @@ next compilation would reuse the old import and never see the edit.
 from __future__ import annotations
 
 import contextvars
-import json
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ccr.diagnostics import CCRError, Diagnostic, SrcLoc, error
-from ccr.frontend.srcloc import display_name, is_ccr_file
-from ccr.targets.web.payload import PagePlan, check_plan_document, page_plan, page_plan_from_file
+from ccr.schedule import Plan
+from ccr.targets.web.payload import PagePlan, page_plan
+
+#: The ``ccr`` package's own folder: files in it are never the user's.
+_CCR_DIR = str(Path(__file__).resolve().parents[2])
 
 _OPENED: contextvars.ContextVar[set[str] | None] = contextvars.ContextVar("ccr_view_opened", default=None)
 _HOOKED = False
@@ -38,60 +40,31 @@ class Build:
 
 @dataclass(frozen=True)
 class ShowSource:
-    """A show script (compiled, verified) or a plan.json (shown as it is)."""
+    """A show script (compiled) or a plan.json (loaded); verified unless told not to."""
 
     path: Path
+    #: The driver's loader: script or plan file -> Plan (``ccr.compile.plan_of`` with the fit cache).
+    load: Callable[[Path], Plan]
     cache_dir: Path | None = None
     verify: bool = True
 
-    @property
-    def is_plan(self) -> bool:
-        """True for a plan file (``.json``), False for a script."""
-        return self.path.suffix.lower() == ".json"
-
     def build(self) -> Build:
-        """Compile (or load) the show; never raises for anything the user can fix."""
-        try:
-            if self.is_plan:
-                return Build(self._load_plan(), (), (self.path,))
-            return self._compile()
-        except CCRError as exc:
-            return Build(None, exc.diagnostics, (self.path,))
-        except Exception as exc:  # a bug in CCR: show it in the page, keep serving the last plan
-            return Build(None, (_internal(exc, self.path),), (self.path,))
-
-    def _load_plan(self) -> PagePlan:
-        shown = display_name(str(self.path))
-        try:
-            doc = json.loads(self.path.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError) as exc:
-            raise CCRError(error("script-error", f"cannot read {shown}: {exc}", SrcLoc(shown, 1))) from None
-        except json.JSONDecodeError as exc:
-            raise CCRError(
-                error("script-error", f"{shown} is not JSON: {exc.msg}", SrcLoc(shown, exc.lineno))
-            ) from None
-        problem = check_plan_document(doc)
-        if problem:
-            raise CCRError(error("script-error", f"{shown}: {problem}", SrcLoc(shown, 1)))
-        return page_plan_from_file(doc)
-
-    def _compile(self) -> Build:
-        from ccr.compile import compile_file
+        """Compile (or load) and verify the show; never raises for anything the user can fix."""
+        from ccr.verify import verify
 
         failed: CCRError | None = None
-        with _reads() as read:  # filled when the block ends
-            try:
-                result = compile_file(self.path, cache_dir=self.cache_dir)
-            except CCRError as exc:
-                failed = exc
-        if failed is not None:
-            return Build(None, failed.diagnostics, self._watch_list(read))
-        found: tuple[Diagnostic, ...] = ()
-        if self.verify:
-            from ccr.verify import verify
-
-            found = verify(result).diagnostics
-        return Build(page_plan(result.plan, found), (), self._watch_list(read))
+        try:
+            with _reads() as read:  # filled when the block ends
+                try:
+                    plan = self.load(self.path)
+                except CCRError as exc:
+                    failed = exc
+            if failed is not None:
+                return Build(None, failed.diagnostics, self._watch_list(read))
+            found = verify(plan).diagnostics if self.verify else ()
+            return Build(page_plan(plan, found), (), self._watch_list(read))
+        except Exception as exc:  # a bug in CCR: show it in the page, keep serving the last plan
+            return Build(None, (_internal(exc, self.path),), (self.path.resolve(),))
 
     def _watch_list(self, read: set[Path]) -> tuple[Path, ...]:
         script = self.path.resolve()
@@ -144,7 +117,7 @@ def _audit(event: str, args: tuple[Any, ...]) -> None:
 
 def _is_users(file: str | os.PathLike[str]) -> bool:
     path = os.path.abspath(os.fspath(file))
-    if is_ccr_file(path) or not os.path.isfile(path) or path.endswith(".pyc"):
+    if path.startswith(_CCR_DIR + os.sep) or not os.path.isfile(path) or path.endswith(".pyc"):
         return False
     installed = {sys.prefix, sys.base_prefix, sys.exec_prefix}
     return not any(path.startswith(os.path.abspath(p) + os.sep) for p in installed)
@@ -155,5 +128,5 @@ def _internal(exc: Exception, path: Path) -> Diagnostic:
         "internal-error",
         f"CCR failed on this show ({type(exc).__name__}: {exc}); this is a bug in CCR, please report it "
         "with the script (the page keeps the last good plan)",
-        SrcLoc(display_name(str(path)), 1),
+        SrcLoc(str(path), 1),
     )

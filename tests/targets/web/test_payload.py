@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from ccr.compile import compile_file
+from ccr.schedule import load_plan
 from ccr.targets.web import payload
-from ccr.targets.web.payload import CHANNELS, check_plan_document, page_plan, page_plan_from_file
+from ccr.targets.web.payload import CHANNELS, page_plan
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -27,9 +28,10 @@ def _unpack(page: payload.PagePlan) -> np.ndarray:
     return np.frombuffer(page.samples, dtype="<f4").reshape(len(meta["robots"]), len(CHANNELS), meta["sample_count"])
 
 
-def test_samples_are_plan_json_samples(plan_doc: tuple[Any, dict[str, Any]]) -> None:
+def test_samples_are_plan_json_samples(plan_doc: tuple[Any, dict[str, Any]], tmp_path: Path) -> None:
     plan, doc = plan_doc
-    for page in (page_plan(plan), page_plan_from_file(doc)):
+    (tmp_path / "plan.json").write_text(plan.dumps())
+    for page in (page_plan(plan), page_plan(load_plan(tmp_path / "plan.json"))):
         block = _unpack(page)
         assert page.meta["sample_step"] == doc["dt"]
         for r, robot in enumerate(doc["robots"]):
@@ -70,21 +72,3 @@ def test_large_shows_are_decimated_keeping_the_last_sample(
         x = np.asarray(robot["samples"]["x"])
         np.testing.assert_allclose(block[r, 0, :-1], x[::3][: page.meta["sample_count"] - 1], atol=1e-6)
         assert block[r, 0, -1] == pytest.approx(x[-1], abs=1e-6)
-
-
-@pytest.mark.parametrize(
-    ("doc", "words"),
-    [
-        ({"format": "something"}, "not a CCR plan"),
-        ([], "not a CCR plan"),
-        ({"format": "ccr-plan", "robots": []}, "lacks a field"),
-        ({"format": "ccr-plan", "robots": [], "dt": "x", "duration": 1, "scene": {"width": 1, "depth": 1}}, "not a number"),
-    ],
-)
-def test_bad_plan_documents_are_named(doc: object, words: str) -> None:
-    problem = check_plan_document(doc)
-    assert problem is not None and words in problem
-
-
-def test_good_plan_document_passes(plan_doc: tuple[Any, dict[str, Any]]) -> None:
-    assert check_plan_document(plan_doc[1]) is None

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from ccr.compile import compile_file
+from ccr.compile import compile_file, plan_of
 from ccr.targets.web.command import Watcher
 from ccr.targets.web.server import ViewState
 from ccr.targets.web.show import ShowSource
@@ -48,7 +48,7 @@ def _end_heading(source: ShowSource) -> float:
 
 
 def test_watches_the_script_its_modules_and_its_data(show: Path) -> None:
-    build = ShowSource(show, verify=False).build()
+    build = ShowSource(show, plan_of, verify=False).build()
     assert build.errors == ()
     names = {p.name for p in build.watched}
     assert names == {"show.py", "steps_helper.py", "distance.txt"}
@@ -57,7 +57,7 @@ def test_watches_the_script_its_modules_and_its_data(show: Path) -> None:
 
 
 def test_an_edited_helper_reaches_the_next_build(show: Path) -> None:
-    source = ShowSource(show, verify=False)
+    source = ShowSource(show, plan_of, verify=False)
     quarter = _end_heading(source)
     (show.parent / "steps_helper.py").write_text(HELPER.format(angle=270))
     three_quarters = _end_heading(source)
@@ -66,7 +66,7 @@ def test_an_edited_helper_reaches_the_next_build(show: Path) -> None:
 
 def test_a_script_error_is_located_and_keeps_the_watch_list(show: Path) -> None:
     (show.parent / "steps_helper.py").write_text("def turn(rob):\n    circleRight(rob, 0.5, 90\n")
-    build = ShowSource(show, verify=False).build()
+    build = ShowSource(show, plan_of, verify=False).build()
     assert build.page is None
     (diag,) = build.errors
     # Located at the import in show.py; the message names the helper's own line.
@@ -80,23 +80,23 @@ def test_plan_files_are_shown_as_they_are(tmp_path: Path) -> None:
     plan = compile_file(root / "examples" / "three_robots.py").plan
     path = tmp_path / "plan.json"
     path.write_text(plan.dumps())
-    build = ShowSource(path).build()
-    assert build.page is not None and build.watched == (path,)
+    build = ShowSource(path, plan_of, verify=False).build()
+    assert build.page is not None and build.watched == (path.resolve(),)
     assert build.page.meta["duration"] == json.loads(plan.dumps())["duration"]
 
 
-@pytest.mark.parametrize(("text", "words"), [("{", "is not JSON"), ('{"format": "x"}', "not a CCR plan")])
+@pytest.mark.parametrize(("text", "words"), [("{", "not JSON"), ('{"format": "x"}', "format")])
 def test_bad_plan_files_are_errors_naming_the_file(tmp_path: Path, text: str, words: str) -> None:
     path = tmp_path / "plan.json"
     path.write_text(text)
-    build = ShowSource(path).build()
+    build = ShowSource(path, plan_of).build()
     assert build.page is None
     assert words in build.errors[0].message and "plan.json" in build.errors[0].message
 
 
 def test_watcher_rebuilds_on_change_only(show: Path) -> None:
     state = ViewState("show.py")
-    watcher = Watcher(ShowSource(show, verify=False), state)
+    watcher = Watcher(ShowSource(show, plan_of, verify=False), state)
     watcher.rebuild()
     assert state.version == 1 and not watcher.changed()
     data = show.parent / "distance.txt"
