@@ -104,10 +104,19 @@ class Watcher:
         before = {p: _stamp(p) for p in (*self._stamps, self.source.path.resolve())}
         build = self.source.build()
         watched = [display_name(str(p)) for p in build.watched]
-        if build.page is not None:
+        if build.page is not None and build.plan is not None:
             version = self.state.publish_plan(build.page, watched)
             took = time.perf_counter() - started
             print(f"ccr view: version {version} ({took:.2f} s)", flush=True)
+            if self.source.verify:
+                found = self.source.check(build.plan)
+                self.state.publish_findings(version, found)
+                errors = sum(d.severity == "error" for d in found)
+                print(
+                    f"ccr view: version {version} verified: {errors} errors, {len(found) - errors} warnings "
+                    f"({time.perf_counter() - started:.2f} s)",
+                    flush=True,
+                )
         else:
             self.state.publish_errors(build.errors, watched)
             for diag in build.errors:

@@ -50,8 +50,11 @@ class PagePlan:
         return json.dumps(self.meta, allow_nan=False, separators=(",", ":")).encode("utf-8")
 
 
-def page_plan(plan: Plan, diagnostics: Sequence[Diagnostic] = ()) -> PagePlan:
-    """The page form of a plan (compiled or loaded); ``diagnostics`` are shown beside the plan's own."""
+def page_plan(plan: Plan, diagnostics: Sequence[Diagnostic] = (), verifying: bool = False) -> PagePlan:
+    """The page form of a plan (compiled or loaded); ``diagnostics`` are shown beside the plan's own.
+
+    ``verifying``: verification is still running; its findings follow (``ViewState.publish_findings``).
+    """
     empty = np.zeros(0)
     bare = Samples(empty, empty, empty, empty, empty, empty, empty, empty, empty)
     # plan.to_json() without the samples: the samples go straight from numpy to float32.
@@ -60,10 +63,12 @@ def page_plan(plan: Plan, diagnostics: Sequence[Diagnostic] = ()) -> PagePlan:
     ).to_json()
     channels = [[getattr(rp.samples, c) for c in CHANNELS] for rp in plan.robots]
     found = [d.to_json() for d in (*plan.diagnostics, *diagnostics)]
-    return _build(doc, channels, found)
+    return _build(doc, channels, found, verifying)
 
 
-def _build(doc: Mapping[str, Any], channels: list[list[FloatArray]], diagnostics: list[Any]) -> PagePlan:
+def _build(
+    doc: Mapping[str, Any], channels: list[list[FloatArray]], diagnostics: list[Any], verifying: bool
+) -> PagePlan:
     dt = float(doc["dt"])
     n = len(channels[0][0]) if channels else 0
     stride = max(1, math.ceil(len(channels) * len(CHANNELS) * n / MAX_SAMPLE_VALUES))
@@ -91,6 +96,7 @@ def _build(doc: Mapping[str, Any], channels: list[list[FloatArray]], diagnostics
             {"t": b["t"], "robots": b["robots"], "src": b.get("src")} for b in doc.get("barriers", [])
         ],
         "diagnostics": diagnostics,
+        "verifying": verifying,
         "files": _files(_file_names(doc, diagnostics)),
     }
     return PagePlan(meta, block.tobytes())

@@ -11,8 +11,9 @@ Endpoints (documented for tools in ``docs/view.md``):
 - ``GET /api/plan`` the current plan's JSON part (``version`` inside); ``GET /api/samples?v=N``
   the float32 samples of version N;
 - ``GET /api/status`` version, errors, watched files;
-- ``GET /api/events`` server-sent events: ``plan`` (a new version), ``errors`` (the script does
-  not compile: the page keeps the last good plan), ``live`` (actual poses);
+- ``GET /api/events`` server-sent events: ``plan`` (a new version), ``diagnostics`` (verification
+  of a version finished), ``errors`` (the script does not compile: the page keeps the last good
+  plan), ``live`` (actual poses);
 - ``POST /api/live`` actual poses from a running show (``ccr run``), rebroadcast as ``live``.
 """
 
@@ -49,6 +50,7 @@ class ViewState:
         self._lock = threading.Lock()
         self.version = 0
         self._plans: dict[int, tuple[bytes, bytes]] = {}
+        self._metas: dict[int, dict[str, Any]] = {}
         self._gzipped: dict[tuple[int, str], bytes] = {}
         self.errors: list[dict[str, Any]] = []
         self.watched: list[str] = []
@@ -60,15 +62,30 @@ class ViewState:
         with self._lock:
             self.version += 1
             meta = dict(page.meta, version=self.version)
-            self._plans[self.version] = (json.dumps(meta, allow_nan=False).encode("utf-8"), page.samples)
+            self._metas[self.version] = meta
+            self._plans[self.version] = (_dumps(meta), page.samples)
             for old in [v for v in self._plans if v <= self.version - _KEPT_VERSIONS]:
                 del self._plans[old]
+                del self._metas[old]
                 self._gzipped = {k: b for k, b in self._gzipped.items() if k[0] != old}
             self.errors = []
             self.watched = watched
             version = self.version
         self._send("plan", {"version": version})
         return version
+
+    def publish_findings(self, version: int, findings: tuple[Diagnostic, ...]) -> None:
+        """Verification of ``version`` is done: add its findings to the plan's own diagnostics."""
+        with self._lock:
+            meta = self._metas.get(version)
+            if meta is None:
+                return
+            meta["diagnostics"] = [*meta["diagnostics"], *(d.to_json() for d in findings)]
+            meta["verifying"] = False
+            self._plans[version] = (_dumps(meta), self._plans[version][1])
+            self._gzipped.pop((version, "0"), None)
+            payload = {"version": version, "diagnostics": meta["diagnostics"]}
+        self._send("diagnostics", payload)
 
     def publish_errors(self, errors: tuple[Diagnostic, ...], watched: list[str]) -> None:
         """The show does not compile: the pages keep the last good plan and show why."""
@@ -123,6 +140,10 @@ class ViewState:
         with self._lock:
             for q in self._listeners:
                 q.put((event, data))
+
+
+def _dumps(doc: object) -> bytes:
+    return json.dumps(doc, allow_nan=False, separators=(",", ":")).encode("utf-8")
 
 
 def check_live(doc: object) -> str | None:

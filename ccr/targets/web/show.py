@@ -31,11 +31,12 @@ _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_APPEND
 
 @dataclass(frozen=True)
 class Build:
-    """One compilation: the page plan (None when it failed), its errors, the files it read."""
+    """One compilation: the plan and its page form (None when it failed), errors, files read."""
 
     page: PagePlan | None
     errors: tuple[Diagnostic, ...]
     watched: tuple[Path, ...]
+    plan: Plan | None = None
 
 
 @dataclass(frozen=True)
@@ -49,9 +50,7 @@ class ShowSource:
     verify: bool = True
 
     def build(self) -> Build:
-        """Compile (or load) and verify the show; never raises for anything the user can fix."""
-        from ccr.verify import verify
-
+        """Compile (or load) the show; never raises for anything the user can fix."""
         failed: CCRError | None = None
         try:
             with _reads() as read:  # filled when the block ends
@@ -61,10 +60,18 @@ class ShowSource:
                     failed = exc
             if failed is not None:
                 return Build(None, failed.diagnostics, self._watch_list(read))
-            found = verify(plan).diagnostics if self.verify else ()
-            return Build(page_plan(plan, found), (), self._watch_list(read))
+            return Build(page_plan(plan, verifying=self.verify), (), self._watch_list(read), plan)
         except Exception as exc:  # a bug in CCR: show it in the page, keep serving the last plan
             return Build(None, (_internal(exc, self.path),), (self.path.resolve(),))
+
+    def check(self, plan: Plan) -> tuple[Diagnostic, ...]:
+        """Verify a built plan (after the page has it: verification can take longer than compiling)."""
+        from ccr.verify import verify
+
+        try:
+            return verify(plan).diagnostics
+        except Exception as exc:  # a bug in CCR: say so in the diagnostics list
+            return (_internal(exc, self.path),)
 
     def _watch_list(self, read: set[Path]) -> tuple[Path, ...]:
         script = self.path.resolve()

@@ -16,7 +16,7 @@
     highlight: new Set(), selectedDiag: -1, errors: [], live: null, liveAt: 0,
     trail: true, ahead: false, cam: { x: 0, height: 2.5, back: 6 },
     drawn: [], ghosts: [], frames: 0, drawMs: 0, lastFrame: null, dirty: true,
-    activeLines: new Set(),
+    activeLines: new Set(), findings: new Map(),
   };
   const $ = (id) => document.getElementById(id);
   const stage = $("stage"), ctx = stage.getContext("2d");
@@ -28,6 +28,9 @@
     for (const r of meta.robots) {
       r.starts = r.segments.map((s) => s.t_start);
     }
+    const early = S.findings.get(meta.version); // verification finished while this version loaded
+    if (early) { meta.diagnostics = early; meta.verifying = false; }
+    for (const v of [...S.findings.keys()]) if (v <= meta.version) S.findings.delete(v);
     S.plan = meta; S.buf = buf; S.version = meta.version;
     S.errors = []; S.selectedDiag = -1; S.highlight = new Set();
     if (first) {
@@ -508,8 +511,11 @@
   function buildDiagnostics() {
     const ul = $("diags"); ul.textContent = "";
     const list = S.plan.diagnostics;
-    $("diagsHead").textContent = `Diagnostics (${list.length})`;
-    if (!list.length) { ul.innerHTML = '<li class="empty">none: the show verifies clean</li>'; return; }
+    $("diagsHead").textContent = `Diagnostics (${list.length}${S.plan.verifying ? ", verifying…" : ""})`;
+    if (!list.length) {
+      ul.innerHTML = `<li class="empty">${S.plan.verifying ? "verifying…" : "none: the show verifies clean"}</li>`;
+      return;
+    }
     list.forEach((d, i) => {
       const li = document.createElement("li"), loc = (d.src || []).map((s) => `${s.file}:${s.line}`).join(", ");
       const when = d.t_start === null || d.t_start === undefined ? "" : ` ${d.t_start.toFixed(2)} s`;
@@ -651,6 +657,12 @@
     if (d.version > S.version) load(d.version);
   });
   events.addEventListener("plan", (e) => load(JSON.parse(e.data).version));
+  events.addEventListener("diagnostics", (e) => {
+    const d = JSON.parse(e.data);
+    if (!S.plan || d.version !== S.version) { S.findings.set(d.version, d.diagnostics); return; }
+    S.plan.diagnostics = d.diagnostics; S.plan.verifying = false;
+    buildDiagnostics(); buildScript(); S.activeLines = new Set(); render();
+  });
   events.addEventListener("errors", (e) => { S.errors = JSON.parse(e.data).errors; showErrors(); });
   events.addEventListener("live", (e) => receiveLive(JSON.parse(e.data)));
 
@@ -664,6 +676,7 @@
     seek, play, pause, setRate, setView,
     ready: () => ready,
     version: () => S.version,
+    verified: () => Boolean(S.plan && !S.plan.verifying),
     errors: () => S.errors.map((e) => e.text),
     ghosts: () => S.ghosts.map((g) => ({ ...g })),
     stats: () => ({ frames: S.frames, drawMs: S.drawMs }),

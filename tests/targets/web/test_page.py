@@ -178,6 +178,7 @@ def test_screenshots_of_both_views(page: Any, tmp_path: Path) -> None:
 
 
 def test_diagnostics_are_listed_marked_and_clickable(page: Any) -> None:
+    page.wait_for_function("() => window.ccr.verified()")  # verification follows the plan
     items = page.locator("#diags li")
     texts = items.all_inner_texts()
     found = [i for i, text in enumerate(texts) if "forbidden-area" in text and "trapdoor" in text]
