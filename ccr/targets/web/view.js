@@ -7,6 +7,8 @@
   const CH = 4; // channels per robot in the samples: x, y, heading, v
   const TRAIL_S = 5; // seconds of fading trail behind each robot
   const AHEAD_S = 4; // seconds of planned path ahead
+  const TRAIL_BANDS = 8;
+  const PANEL_MS = 100;
   const RATE_MIN = 0.1, RATE_MAX = 10;
   const WALL_H = 2.5; // the back wall drawn in the audience view (m)
 
@@ -16,7 +18,7 @@
     highlight: new Set(), selectedDiag: -1, errors: [], live: null, liveAt: 0,
     trail: true, ahead: false, cam: { x: 0, height: 2.5, back: 6 },
     drawn: [], ghosts: [], frames: 0, drawMs: 0, lastFrame: null, dirty: true,
-    activeLines: new Set(), findings: new Map(),
+    activeLines: new Set(), findings: new Map(), annotations: null, panelAt: 0, firstFrameMs: null, installMs: null,
   };
   const $ = (id) => document.getElementById(id);
   const stage = $("stage"), ctx = stage.getContext("2d");
@@ -43,6 +45,7 @@
     buildRobots(); buildDiagnostics(); buildScript(); showErrors();
     S.activeLines = new Set();
     render();
+    if (first) S.firstFrameMs = performance.now(); // since navigation started
   }
 
   async function load(version) {
@@ -54,7 +57,9 @@
           const meta = await (await fetch("/api/plan" + (S.wanted ? `?v=${S.wanted}` : ""))).json();
           const resp = await fetch(`/api/samples?v=${meta.version}`);
           if (!resp.ok) { S.wanted = 0; continue; } // that version is gone: take the current one
-          install(meta, new Float32Array(await resp.arrayBuffer()));
+          const buf = new Float32Array(await resp.arrayBuffer()), t0 = performance.now();
+          install(meta, buf);
+          S.installMs = performance.now() - t0;
           if (S.wanted <= meta.version) break;
         }
       } finally { S.loading = null; }
@@ -155,7 +160,9 @@
       S.drawn = S.plan.robots.map((r, i) => ({ name: r.name, x: poses[i].x, y: poses[i].y, heading: poses[i].heading }));
       if (S.view === "top") drawTop(topProjection(cw, chh), poses, cw, chh);
       else drawAudience(audienceProjection(cw, chh), poses, cw, chh);
-      updatePanel(poses);
+      // While playing, the panel follows at 10 Hz: text changes relayout the page, and 32 rows
+      // of speeds changing every frame would cost more than drawing the stage.
+      if (!S.playing || started - S.panelAt >= PANEL_MS) { updatePanel(poses); S.panelAt = started; }
     }
     drawTimeline();
     $("time").textContent = `${S.t.toFixed(2)} s` + (S.plan ? ` / ${S.plan.duration.toFixed(2)} s` : "");
@@ -166,9 +173,15 @@
     c.beginPath(); pts.forEach((q, i) => (i ? c.lineTo(q[0], q[1]) : c.moveTo(q[0], q[1]))); c.closePath();
   }
 
+  // Stage points of robot r from t0 to t1: about n samples read straight from the table (no
+  // interpolation: 32 robots' trails every frame), ending at the exact pose at t1.
   function trailPoints(r, t0, t1, n) {
-    const out = [];
-    for (let i = 0; i <= n; i++) { const t = t0 + ((t1 - t0) * i) / n; const q = pose(r, t); out.push([q.x, q.y]); }
+    const count = S.plan.sample_count, step = S.plan.sample_step, b = S.buf, base = r * CH * count;
+    const i0 = Math.max(0, Math.ceil(t0 / step)), i1 = Math.min(count - 1, Math.floor(t1 / step));
+    const stride = Math.max(1, Math.ceil((i1 - i0) / n)), out = [];
+    if (t0 < i0 * step) { const q = pose(r, t0); out.push([q.x, q.y]); }
+    for (let i = i0; i <= i1; i += stride) out.push([b[base + i], b[base + count + i]]);
+    const q = pose(r, t1); out.push([q.x, q.y]);
     return out;
   }
 
@@ -176,13 +189,21 @@
     const plan = S.plan, pt = (q) => (pr.kind === "top" ? pr.p(q[0], q[1]) : pr.project(q[0], q[1], lift));
     plan.robots.forEach((robot, i) => {
       if (S.trail) {
-        const pts = trailPoints(i, Math.max(0, S.t - TRAIL_S), S.t, 40);
-        ctx.lineWidth = 2.5; ctx.lineCap = "round";
-        for (let k = 1; k < pts.length; k++) {
-          const a = pt(pts[k - 1]), b = pt(pts[k]);
-          if (!a || !b) continue;
-          ctx.strokeStyle = rgb(robot.color, (0.75 * k) / pts.length);
-          ctx.beginPath(); ctx.moveTo(a[0], a[1]); ctx.lineTo(b[0], b[1]); ctx.stroke();
+        // Older parts fainter: the trail in TRAIL_BANDS strokes of rising opacity (one stroke per
+        // band, not per piece, keeps 32 robots' trails cheap).
+        const pts = trailPoints(i, Math.max(0, S.t - TRAIL_S), S.t, 40).map(pt);
+        const per = Math.ceil((pts.length - 1) / TRAIL_BANDS);
+        ctx.lineWidth = 2.5; ctx.lineCap = "round"; ctx.lineJoin = "round";
+        for (let band = 0; band < TRAIL_BANDS; band++) {
+          ctx.strokeStyle = rgb(robot.color, (0.75 * (band + 1)) / TRAIL_BANDS);
+          ctx.beginPath();
+          let open = false;
+          for (let k = band * per; k <= Math.min((band + 1) * per, pts.length - 1); k++) {
+            const q = pts[k];
+            if (!q) { open = false; continue; }
+            if (open) ctx.lineTo(q[0], q[1]); else { ctx.moveTo(q[0], q[1]); open = true; }
+          }
+          ctx.stroke();
         }
       }
       if (S.ahead) {
@@ -194,10 +215,22 @@
     });
   }
 
+  // Names are drawn from cached sprites: text with an outline is among the dearest things a
+  // software-rendered canvas draws, and every robot's name is drawn every frame.
+  const sprites = new Map();
   function label(text, x, y, color) {
-    ctx.font = "600 12px system-ui, sans-serif"; ctx.textAlign = "center"; ctx.textBaseline = "bottom";
-    ctx.lineWidth = 3; ctx.strokeStyle = "rgba(0,0,0,0.75)"; ctx.strokeText(text, x, y);
-    ctx.fillStyle = color; ctx.fillText(text, x, y);
+    const dpr = window.devicePixelRatio || 1, key = `${text}|${color}|${dpr}`;
+    let sp = sprites.get(key);
+    if (!sp) {
+      const font = "600 12px system-ui, sans-serif", cv = document.createElement("canvas"), c = cv.getContext("2d");
+      c.font = font; const w = Math.ceil(c.measureText(text).width) + 8;
+      cv.width = w * dpr; cv.height = 18 * dpr; c.scale(dpr, dpr);
+      c.font = font; c.textAlign = "center"; c.textBaseline = "bottom";
+      c.lineWidth = 3; c.strokeStyle = "rgba(0,0,0,0.75)"; c.strokeText(text, w / 2, 16);
+      c.fillStyle = color; c.fillText(text, w / 2, 16);
+      sp = { cv, w }; sprites.set(key, sp);
+    }
+    ctx.drawImage(sp.cv, x - sp.w / 2, y - 16, sp.w, 18);
   }
 
   function drawTop(pr, poses, w, h) {
@@ -475,8 +508,12 @@
   const lineEls = new Map();
   const lineEl = (key) => lineEls.get(key);
 
+  const esc = (text) => text.replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;").replace(/"/g, "&quot;");
+
+  // The timing-annotated script, built as one HTML string (a long show has thousands of lines;
+  // one innerHTML is many times faster than a node per line) with one click handler for all.
   function buildScript() {
-    const box = $("script"); box.textContent = ""; lineEls.clear();
+    const box = $("script"); lineEls.clear();
     const ann = new Map(); // "file:line" -> [[robot, t0, t1], ...]
     for (const robot of S.plan.robots) for (const s of robot.segments) {
       if (!s.src) continue; const k = `${s.src.file}:${s.src.line}`;
@@ -485,28 +522,37 @@
     for (const b of S.plan.barriers) if (b.src) {
       const k = `${b.src.file}:${b.src.line}`; if (!ann.has(k)) ann.set(k, []); ann.get(k).push(["release", b.t, b.t]);
     }
+    S.annotations = ann;
     const diagLines = new Set(S.plan.diagnostics.flatMap((d) => (d.src || []).map((s) => `${s.file}:${s.line}`)));
     if (!S.plan.files.length) { box.innerHTML = '<div class="empty">no script text (a plan without its script)</div>'; return; }
+    const html = [];
     for (const f of S.plan.files) {
-      const head = document.createElement("div"); head.className = "file"; head.textContent = f.name; box.appendChild(head);
+      html.push(`<div class="file">${esc(f.name)}</div>`);
       f.lines.forEach((text, i) => {
-        const key = `${f.name}:${i + 1}`, row = document.createElement("div"); row.className = "ln";
-        const a = ann.get(key) || [];
-        let note = "";
+        const key = `${f.name}:${i + 1}`, a = ann.get(key) || [];
+        let note = "", title = "";
         if (a.length) {
           const [who, t0, t1] = a[0];
           note = who === "release" ? `⇉ ${t0.toFixed(2)}` : `${t0.toFixed(2)}–${t1.toFixed(2)} ${who}`;
           if (a.length > 1) note += ` +${a.length - 1}`;
-          row.title = a.map(([w, s0, s1]) => (w === "release" ? `released at ${s0.toFixed(2)} s` : `${w}: ${s0.toFixed(2)}–${s1.toFixed(2)} s`)).join("\n");
-          row.addEventListener("click", () => { const next = a.find((e) => e[1] > S.t + 1e-6) || a[0]; seek(next[1]); });
+          title = a.slice(0, 40).map(([w, s0, s1]) => (w === "release" ? `released at ${s0.toFixed(2)} s` : `${w}: ${s0.toFixed(2)}–${s1.toFixed(2)} s`)).join("\n");
+          if (a.length > 40) title += `\n… ${a.length - 40} more`;
         }
-        if (diagLines.has(key)) row.classList.add("diag");
-        row.innerHTML = `<span class="no">${i + 1}</span><span class="code"></span><span class="ann"></span>`;
-        row.children[1].textContent = text || " "; row.children[2].textContent = note;
-        box.appendChild(row); lineEls.set(key, row);
+        const cls = diagLines.has(key) ? "ln diag" : "ln";
+        html.push(`<div class="${cls}" data-key="${esc(key)}" title="${esc(title)}"><span class="no">${i + 1}</span>` +
+          `<span class="code">${esc(text || " ")}</span><span class="ann">${esc(note)}</span></div>`);
       });
     }
+    box.innerHTML = html.join("");
+    for (const row of box.querySelectorAll(".ln")) lineEls.set(row.dataset.key, row);
   }
+
+  $("script").addEventListener("click", (e) => {
+    const row = e.target.closest(".ln"); if (!row || !S.annotations) return;
+    const a = S.annotations.get(row.dataset.key); if (!a) return;
+    const next = a.find((q) => q[1] > S.t + 1e-6) || a[0];
+    seek(next[1]);
+  });
 
   function buildDiagnostics() {
     const ul = $("diags"); ul.textContent = "";
@@ -679,7 +725,7 @@
     verified: () => Boolean(S.plan && !S.plan.verifying),
     errors: () => S.errors.map((e) => e.text),
     ghosts: () => S.ghosts.map((g) => ({ ...g })),
-    stats: () => ({ frames: S.frames, drawMs: S.drawMs }),
+    stats: () => ({ frames: S.frames, drawMs: S.drawMs, firstFrameMs: S.firstFrameMs, installMs: S.installMs }),
   };
   syncButtons();
   requestAnimationFrame(frame);
