@@ -19,7 +19,7 @@ from tests.targets.web.browser import chromium, open_page  # noqa: E402
 from tests.targets.web.viewer import start_viewer  # noqa: E402
 
 #: The pirouette: the guest turns, chair and stool copy it, the lamp watches.
-MOMENT_S = 57.0
+MOMENT_S = 46.5
 
 
 def main() -> None:
