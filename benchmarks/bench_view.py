@@ -92,9 +92,25 @@ class _QuietFiles(SimpleHTTPRequestHandler):
         """Quiet."""
 
 
-def _playing(browser: Any, viewer: Viewer, view: str) -> tuple[float, float]:
-    """(frames per second, mean ms drawing one frame) while playing at 10x."""
+#: Drawing cost without the frame clock: the best of 10 batches of 20 seek-and-draw calls (the
+#: least disturbed batch on a shared machine), each also updating the side panel.
+_FRAME_COST = """(view) => {
+  window.ccr.setView(view);
+  const d = window.ccr.state().t, best = [];
+  let t = 1;
+  for (let b = 0; b < 10; b++) {
+    const t0 = performance.now();
+    for (let k = 0; k < 20; k++) { t = (t + 3.7) % 200; window.ccr.seek(t); }
+    best.push((performance.now() - t0) / 20);
+  }
+  return Math.min(...best);
+}"""
+
+
+def _playing(browser: Any, viewer: Viewer, view: str) -> tuple[float, float, float]:
+    """(frames per second, mean ms drawing one frame) while playing at 10x, and the frame cost."""
     page = open_page(browser, viewer.url)
+    cost = page.evaluate(_FRAME_COST, view)
     page.evaluate(f"() => {{ window.ccr.setView('{view}'); window.ccr.seek(1); window.ccr.setRate(10); }}")
     page.evaluate("() => window.ccr.play()")
     time.sleep(0.5)
@@ -104,7 +120,7 @@ def _playing(browser: Any, viewer: Viewer, view: str) -> tuple[float, float]:
     page.close()
     frames = f1[0]["frames"] - f0[0]["frames"]
     fps = frames / ((f1[1] - f0[1]) / 1000.0)
-    return fps, (f1[0]["drawMs"] - f0[0]["drawMs"]) / max(frames, 1)
+    return fps, (f1[0]["drawMs"] - f0[0]["drawMs"]) / max(frames, 1), cost
 
 
 def _saves(browser: Any, viewer: Viewer, script: Path) -> tuple[float, float, float]:
@@ -146,8 +162,8 @@ def measure(browser: Any, robots: int, instructions: int, seed: int, verify: boo
             meta_raw, meta_gz = _fetch(meta, False), _fetch(meta, True)
             smp_raw, smp_gz = _fetch(samples, False), _fetch(samples, True)
             first, ref = _first_frame(browser, viewer, plan_json)
-            fps_top, draw_top = _playing(browser, viewer, "top")
-            fps_aud, draw_aud = _playing(browser, viewer, "audience")
+            fps_top, draw_top, cost_top = _playing(browser, viewer, "top")
+            fps_aud, draw_aud, cost_aud = _playing(browser, viewer, "audience")
             drawn, verified, install = _saves(browser, viewer, script)
         finally:
             viewer.stop()
@@ -159,6 +175,7 @@ def measure(browser: Any, robots: int, instructions: int, seed: int, verify: boo
         "page_mb": (meta_raw + smp_raw) / 1e6, "page_gz_mb": (meta_gz + smp_gz) / 1e6,
         "first_frame_ms": first, "ref_parse_ms": ref,
         "fps_top": fps_top, "draw_top_ms": draw_top, "fps_audience": fps_aud, "draw_audience_ms": draw_aud,
+        "cost_top_ms": cost_top, "cost_audience_ms": cost_aud,
         "save_drawn_s": drawn, "save_verified_s": verified, "page_install_s": install, "warm_compile_s": warm,
     }
 
@@ -173,12 +190,14 @@ def report(rows: list[dict[str, float]]) -> None:
               f"{r['plan_json_mb']:.1f} ({r['plan_json_gz_mb']:.1f}) | {r['page_mb']:.1f} ({r['page_gz_mb']:.1f}) | "
               f"{r['page_gz_mb'] / r['plan_json_mb']:.3f} | {r['first_frame_ms']:.0f} | {r['ref_parse_ms']:.0f} | "
               f"{r['first_frame_ms'] / r['ref_parse_ms']:.2f} |")
-    print("\n| show | fps top | draw ms top | fps audience | draw ms audience | draw / 16.7 ms (worst) |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("\n| show | fps top | draw ms top | fps audience | draw ms audience | frame cost ms top | "
+          "frame cost ms audience | cost / 16.7 ms (worst) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        worst = max(r["draw_top_ms"], r["draw_audience_ms"])
+        worst = max(r["cost_top_ms"], r["cost_audience_ms"])
         print(f"| {r['robots']} x {r['instructions']} | {r['fps_top']:.0f} | {r['draw_top_ms']:.2f} | "
-              f"{r['fps_audience']:.0f} | {r['draw_audience_ms']:.2f} | {worst / (1000 / 60):.2f} |")
+              f"{r['fps_audience']:.0f} | {r['draw_audience_ms']:.2f} | {r['cost_top_ms']:.2f} | "
+              f"{r['cost_audience_ms']:.2f} | {worst / (1000 / 60):.2f} |")
     print("\n| show | save to drawn s | of which page install s | save to verified s | warm compile s | "
           "drawn / warm compile |")
     print("|---|---:|---:|---:|---:|---:|")

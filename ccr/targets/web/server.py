@@ -23,6 +23,7 @@ import gzip
 import json
 import math
 import queue
+import secrets
 import threading
 from collections.abc import Mapping
 from http import HTTPStatus
@@ -47,6 +48,8 @@ class ViewState:
 
     def __init__(self, title: str) -> None:
         self.title = title
+        #: Tells a page that reconnects whether it is still the same server (versions restart at 1).
+        self.instance = secrets.token_hex(8)
         self._lock = threading.Lock()
         self.version = 0
         self._plans: dict[int, tuple[bytes, bytes]] = {}
@@ -104,7 +107,13 @@ class ViewState:
     def status(self) -> dict[str, Any]:
         """The ``/api/status`` document."""
         with self._lock:
-            return {"title": self.title, "version": self.version, "errors": self.errors, "watched": self.watched}
+            return {
+                "title": self.title,
+                "instance": self.instance,
+                "version": self.version,
+                "errors": self.errors,
+                "watched": self.watched,
+            }
 
     def plan_part(self, version: int | None, part: int, encoding: str) -> bytes | None:
         """Meta (part 0) or samples (part 1) of a version (None: the current one), maybe gzipped."""
@@ -293,7 +302,8 @@ class _Handler(BaseHTTPRequestHandler):
             self.end_headers()
             self.close_connection = True
             status = state.status()
-            self._event("hello", json.dumps({"version": status["version"], "errors": status["errors"]}))
+            hello = {k: status[k] for k in ("instance", "version", "errors")}
+            self._event("hello", json.dumps(hello))
             while not self.server.stopping.is_set():
                 try:
                     event, data = q.get(timeout=_HEARTBEAT_S)

@@ -18,7 +18,7 @@
     highlight: new Set(), selectedDiag: -1, errors: [], live: null, liveAt: 0,
     trail: true, ahead: false, cam: { x: 0, height: 2.5, back: 6 },
     drawn: [], ghosts: [], frames: 0, drawMs: 0, lastFrame: null, dirty: true,
-    activeLines: new Set(), findings: new Map(), annotations: null, panelAt: 0, firstFrameMs: null, installMs: null,
+    activeLines: new Set(), findings: new Map(), annotations: null, panelAt: 0, instance: null, firstFrameMs: null, installMs: null,
   };
   const $ = (id) => document.getElementById(id);
   const stage = $("stage"), ctx = stage.getContext("2d");
@@ -555,23 +555,24 @@
   });
 
   function buildDiagnostics() {
-    const ul = $("diags"); ul.textContent = "";
-    const list = S.plan.diagnostics;
+    const ul = $("diags"), list = S.plan.diagnostics;
     $("diagsHead").textContent = `Diagnostics (${list.length}${S.plan.verifying ? ", verifying…" : ""})`;
     if (!list.length) {
       ul.innerHTML = `<li class="empty">${S.plan.verifying ? "verifying…" : "none: the show verifies clean"}</li>`;
       return;
     }
-    list.forEach((d, i) => {
-      const li = document.createElement("li"), loc = (d.src || []).map((s) => `${s.file}:${s.line}`).join(", ");
+    // One string for the whole list (a crowded show has hundreds of findings), one click handler.
+    ul.innerHTML = list.map((d, i) => {
+      const loc = (d.src || []).map((s) => `${s.file}:${s.line}`).join(", ");
       const when = d.t_start === null || d.t_start === undefined ? "" : ` ${d.t_start.toFixed(2)} s`;
-      li.innerHTML = `<span class="sev-${d.severity}"></span> <span class="msg"></span><div class="where"></div>`;
-      li.children[0].textContent = `${d.severity}[${d.code}]`; li.children[1].textContent = d.message;
-      li.children[2].textContent = `${loc}${when}`;
-      li.addEventListener("click", () => selectDiagnostic(i));
-      ul.appendChild(li);
-    });
+      return `<li data-i="${i}"><span class="sev-${esc(d.severity)}">${esc(`${d.severity}[${d.code}]`)}</span> ` +
+        `<span class="msg">${esc(d.message)}</span><div class="where">${esc(loc + when)}</div></li>`;
+    }).join("");
   }
+
+  $("diags").addEventListener("click", (e) => {
+    const li = e.target.closest("li[data-i]"); if (li) selectDiagnostic(Number(li.dataset.i));
+  });
 
   function selectDiagnostic(i) {
     const d = S.plan.diagnostics[i]; if (!d) return;
@@ -700,6 +701,9 @@
   const events = new EventSource("/api/events");
   events.addEventListener("hello", (e) => {
     const d = JSON.parse(e.data); S.errors = d.errors; showErrors();
+    // A restarted `ccr view` counts its versions from 1 again: take whatever it has.
+    if (S.instance !== null && d.instance !== S.instance) { S.version = 0; S.wanted = 0; S.findings.clear(); }
+    S.instance = d.instance;
     if (d.version > S.version) load(d.version);
   });
   events.addEventListener("plan", (e) => load(JSON.parse(e.data).version));
@@ -725,7 +729,7 @@
     verified: () => Boolean(S.plan && !S.plan.verifying),
     errors: () => S.errors.map((e) => e.text),
     ghosts: () => S.ghosts.map((g) => ({ ...g })),
-    stats: () => ({ frames: S.frames, drawMs: S.drawMs, firstFrameMs: S.firstFrameMs, installMs: S.installMs }),
+    stats: () => ({ frames: S.frames, drawMs: S.drawMs, firstFrameMs: S.firstFrameMs, installMs: S.installMs, frameAt: S.lastFrame }),
   };
   syncButtons();
   requestAnimationFrame(frame);

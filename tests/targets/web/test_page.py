@@ -93,23 +93,26 @@ def test_between_samples_the_page_follows_the_motion(page: Any, show: Path) -> N
             assert _angle(drawn["heading"], float(exact.heading[0])) < 0.1
 
 
-def _clock(page: Any) -> tuple[float, float]:
-    t, wall = page.evaluate("() => [window.ccr.state().t, performance.now()]")
-    return float(t), float(wall) / 1000.0
+def _clock(page: Any) -> tuple[float, float, float]:
+    """(show time, the page's clock at its last frame, the page's clock now), in seconds."""
+    t, frame_at, now = page.evaluate("() => [window.ccr.state().t, window.ccr.stats().frameAt, performance.now()]")
+    return float(t), float(frame_at) / 1000.0, float(now) / 1000.0
 
 
 @pytest.mark.parametrize("rate", [0.5, 4.0, -2.0])
 def test_play_runs_time_at_the_rate_asked(page: Any, rate: float) -> None:
     page.evaluate(f"() => {{ window.ccr.seek(50); window.ccr.setRate({rate}); window.ccr.play(); }}")
     time.sleep(0.3)
-    t0, w0 = _clock(page)
-    time.sleep(1.0)
-    t1, w1 = _clock(page)
+    t0, f0, w0 = _clock(page)
+    time.sleep(1.5)
+    t1, f1, w1 = _clock(page)
     state = page.evaluate("() => window.ccr.state()")
     page.evaluate("() => window.ccr.pause()")
     assert state["playing"] and state["rate"] == rate
-    # Show time advances by rate x wall time (backwards for a negative rate), to a frame or two.
-    assert (t1 - t0) / (w1 - w0) == pytest.approx(rate, rel=0.1)
+    # Show time advances by rate x the frames' clock (backwards for a negative rate) ...
+    assert (t1 - t0) / (f1 - f0) == pytest.approx(rate, rel=1e-6)
+    # ... and that clock is the wall clock, to a frame or two (frames come late on a busy machine).
+    assert (t1 - t0) / (w1 - w0) == pytest.approx(rate, rel=0.25)
     assert page.evaluate("() => window.ccr.state().playing") is False
 
 
