@@ -93,21 +93,21 @@ class _QuietFiles(SimpleHTTPRequestHandler):
 
 
 #: Drawing cost without the frame clock: the best of 10 batches of 20 seek-and-draw calls (the
-#: least disturbed batch on a shared machine), each also updating the side panel.
+#: least disturbed batch on a shared machine): (whole frame, of it the side panel's update).
 _FRAME_COST = """(view) => {
   window.ccr.setView(view);
-  const d = window.ccr.state().t, best = [];
-  let t = 1;
+  let t = 1, best = [Infinity, 0];
   for (let b = 0; b < 10; b++) {
-    const t0 = performance.now();
+    const s0 = window.ccr.stats();
     for (let k = 0; k < 20; k++) { t = (t + 3.7) % 200; window.ccr.seek(t); }
-    best.push((performance.now() - t0) / 20);
+    const s1 = window.ccr.stats(), all = (s1.drawMs - s0.drawMs) / 20, panel = (s1.panelMs - s0.panelMs) / 20;
+    if (all < best[0]) best = [all, panel];
   }
-  return Math.min(...best);
+  return best;
 }"""
 
 
-def _playing(browser: Any, viewer: Viewer, view: str) -> tuple[float, float, float]:
+def _playing(browser: Any, viewer: Viewer, view: str) -> tuple[float, float, list[float]]:
     """(frames per second, mean ms drawing one frame) while playing at 10x, and the frame cost."""
     page = open_page(browser, viewer.url)
     cost = page.evaluate(_FRAME_COST, view)
@@ -143,7 +143,7 @@ def _saves(browser: Any, viewer: Viewer, script: Path) -> tuple[float, float, fl
     return statistics.median(drawn), statistics.median(verified), statistics.median(install)
 
 
-def measure(browser: Any, robots: int, instructions: int, seed: int, verify: bool) -> dict[str, float]:
+def measure(browser: Any, robots: int, instructions: int, seed: int, verify: bool) -> dict[str, Any]:
     """Every figure for one generated show."""
     with tempfile.TemporaryDirectory(prefix="ccr-bench-view-") as tmp:
         script = Path(tmp) / "show.py"
@@ -180,7 +180,7 @@ def measure(browser: Any, robots: int, instructions: int, seed: int, verify: boo
     }
 
 
-def report(rows: list[dict[str, float]]) -> None:
+def report(rows: list[dict[str, Any]]) -> None:
     """Markdown tables of the figures."""
     print("\n| show | show time s | samples/robot | plan.json MB (gz) | page MB (gz) | size ratio | "
           "first frame ms | plan.json fetch+parse ms | ratio |")
@@ -190,14 +190,15 @@ def report(rows: list[dict[str, float]]) -> None:
               f"{r['plan_json_mb']:.1f} ({r['plan_json_gz_mb']:.1f}) | {r['page_mb']:.1f} ({r['page_gz_mb']:.1f}) | "
               f"{r['page_gz_mb'] / r['plan_json_mb']:.3f} | {r['first_frame_ms']:.0f} | {r['ref_parse_ms']:.0f} | "
               f"{r['first_frame_ms'] / r['ref_parse_ms']:.2f} |")
-    print("\n| show | fps top | draw ms top | fps audience | draw ms audience | frame cost ms top | "
-          "frame cost ms audience | cost / 16.7 ms (worst) |")
+    print("\n| show | fps top | draw ms top | fps audience | draw ms audience | frame ms top (panel) | "
+          "frame ms audience (panel) | stage / 16.7 ms (worst) |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
-        worst = max(r["cost_top_ms"], r["cost_audience_ms"])
+        (top, top_panel), (aud, aud_panel) = r["cost_top_ms"], r["cost_audience_ms"]
+        worst = max(top - top_panel, aud - aud_panel)
         print(f"| {r['robots']} x {r['instructions']} | {r['fps_top']:.0f} | {r['draw_top_ms']:.2f} | "
-              f"{r['fps_audience']:.0f} | {r['draw_audience_ms']:.2f} | {r['cost_top_ms']:.2f} | "
-              f"{r['cost_audience_ms']:.2f} | {worst / (1000 / 60):.2f} |")
+              f"{r['fps_audience']:.0f} | {r['draw_audience_ms']:.2f} | {top:.2f} ({top_panel:.2f}) | "
+              f"{aud:.2f} ({aud_panel:.2f}) | {worst / (1000 / 60):.2f} |")
     print("\n| show | save to drawn s | of which page install s | save to verified s | warm compile s | "
           "drawn / warm compile |")
     print("|---|---:|---:|---:|---:|---:|")

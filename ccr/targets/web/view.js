@@ -18,7 +18,7 @@
     highlight: new Set(), selectedDiag: -1, errors: [], live: null, liveAt: 0,
     trail: true, ahead: false, cam: { x: 0, height: 2.5, back: 6 },
     drawn: [], ghosts: [], frames: 0, drawMs: 0, lastFrame: null, dirty: true,
-    activeLines: new Set(), findings: new Map(), annotations: null, panelAt: 0, instance: null, firstFrameMs: null, installMs: null,
+    activeLines: new Set(), findings: new Map(), annotations: null, panelAt: 0, panelMs: 0, instance: null, firstFrameMs: null, installMs: null,
   };
   const $ = (id) => document.getElementById(id);
   const stage = $("stage"), ctx = stage.getContext("2d");
@@ -162,7 +162,9 @@
       else drawAudience(audienceProjection(cw, chh), poses, cw, chh);
       // While playing, the panel follows at 10 Hz: text changes relayout the page, and 32 rows
       // of speeds changing every frame would cost more than drawing the stage.
-      if (!S.playing || started - S.panelAt >= PANEL_MS) { updatePanel(poses); S.panelAt = started; }
+      if (!S.playing || started - S.panelAt >= PANEL_MS) {
+        const p0 = performance.now(); updatePanel(poses); S.panelAt = started; S.panelMs += performance.now() - p0;
+      }
     }
     drawTimeline();
     $("time").textContent = `${S.t.toFixed(2)} s` + (S.plan ? ` / ${S.plan.duration.toFixed(2)} s` : "");
@@ -729,7 +731,7 @@
     verified: () => Boolean(S.plan && !S.plan.verifying),
     errors: () => S.errors.map((e) => e.text),
     ghosts: () => S.ghosts.map((g) => ({ ...g })),
-    stats: () => ({ frames: S.frames, drawMs: S.drawMs, firstFrameMs: S.firstFrameMs, installMs: S.installMs, frameAt: S.lastFrame }),
+    stats: () => ({ frames: S.frames, drawMs: S.drawMs, firstFrameMs: S.firstFrameMs, installMs: S.installMs, frameAt: S.lastFrame, panelMs: S.panelMs }),
   };
   syncButtons();
   requestAnimationFrame(frame);
