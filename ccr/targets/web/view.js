@@ -604,17 +604,21 @@
     render();
   }
 
-  // How late a robot is: the live time minus the planned time nearest its actual position, searched
-  // within 10 s of the live time (a robot standing still is as late as the live clock says).
+  // How late a robot is: the live time minus the planned time, within 10 s of it, at which the
+  // plan comes closest to the actual position; unless that is no clearly (2 cm) better match
+  // than the plan at the live time itself, which is then taken (a robot standing a little off
+  // its mark is not "early" because its next move passes closer).
   function estimateLateness(g, t) {
     if (!S.plan) return 0;
     const r = S.plan.robots.findIndex((q) => q.name === g.name); if (r < 0) return 0;
-    let best = t, bestD = Infinity;
+    const dist = (s) => { const p = pose(r, s); return Math.hypot(p.x - g.x, p.y - g.y); };
+    const here = dist(t);
+    let best = t, bestD = here;
     for (let s = Math.max(0, t - 10); s <= Math.min(S.plan.duration, t + 10); s += 0.02) {
-      const p = pose(r, s), d = Math.hypot(p.x - g.x, p.y - g.y);
+      const d = dist(s);
       if (d < bestD - 1e-6 || (Math.abs(d - bestD) <= 1e-6 && Math.abs(s - t) < Math.abs(best - t))) { bestD = d; best = s; }
     }
-    return t - best;
+    return bestD < here - 0.02 ? t - best : 0;
   }
 
   // ---- transport -------------------------------------------------------------------------------

@@ -207,7 +207,7 @@ def test_playing_line_is_highlighted(page: Any, show: Path) -> None:
 def test_live_poses_are_drawn_as_ghosts(page: Any, viewer: Viewer, show: Path) -> None:
     doc = _plan_doc(show)
     dt = doc["dt"]
-    i_now, i_late = 1000, 975  # the chair is where the plan had it half a second earlier
+    i_now, i_late = 1250, 1225  # every robot is where the plan had it half a second earlier
     robots = []
     for robot in doc["robots"]:
         s = robot["samples"]
@@ -218,10 +218,13 @@ def test_live_poses_are_drawn_as_ghosts(page: Any, viewer: Viewer, show: Path) -
     ghosts = {g["name"]: g for g in page.evaluate("() => window.ccr.ghosts()")}
     assert ghosts["Lamp"]["lateness"] == 0.25
     moving = [r["name"] for r in doc["robots"] if abs(r["samples"]["x"][i_now] - r["samples"]["x"][i_late]) > 0.05]
+    assert {"Chair", "Stool"} <= set(moving)
     for name in moving:
         if name != "Lamp":
             assert ghosts[name]["lateness"] == pytest.approx(0.5, abs=0.03)
-    assert page.locator("#live").inner_text().startswith("live at 20.00 s")
+    still = [r["name"] for r in doc["robots"] if r["name"] not in moving and r["name"] != "Lamp"]
+    assert still and all(ghosts[name]["lateness"] == 0 for name in still)  # where the plan has it
+    assert page.locator("#live").inner_text().startswith("live at 25.00 s")
     assert viewer.post("/api/live", {"end": True})[0] == 204
     page.wait_for_function("() => window.ccr.ghosts().length === 0")
 
