@@ -18,7 +18,7 @@
     highlight: new Set(), selectedDiag: -1, errors: [], live: null, liveAt: 0,
     trail: true, ahead: false, cam: { x: 0, height: 2.5, back: 6 },
     drawn: [], ghosts: [], frames: 0, drawMs: 0, lastFrame: null, dirty: true,
-    activeLines: new Set(), findings: new Map(), annotations: null, panelAt: 0, panelMs: 0, instance: null, firstFrameMs: null, installMs: null,
+    activeLines: new Set(), findings: new Map(), annotations: null, panelAt: 0, panelMs: 0, installParts: null, instance: null, firstFrameMs: null, installMs: null,
   };
   const $ = (id) => document.getElementById(id);
   const stage = $("stage"), ctx = stage.getContext("2d");
@@ -42,7 +42,9 @@
     }
     S.t = Math.min(Math.max(S.t, 0), meta.duration);
     $("source").textContent = `${meta.source} · v${meta.version}`;
-    buildRobots(); buildDiagnostics(); buildScript(); showErrors();
+    const parts = {}, timed = (name, fn) => { const t0 = performance.now(); fn(); parts[name] = performance.now() - t0; };
+    timed("robots", buildRobots); timed("diagnostics", buildDiagnostics); timed("script", buildScript); showErrors();
+    S.installParts = parts;
     S.activeLines = new Set();
     render();
     if (first) S.firstFrameMs = performance.now(); // since navigation started
@@ -735,7 +737,7 @@
     verified: () => Boolean(S.plan && !S.plan.verifying),
     errors: () => S.errors.map((e) => e.text),
     ghosts: () => S.ghosts.map((g) => ({ ...g })),
-    stats: () => ({ frames: S.frames, drawMs: S.drawMs, firstFrameMs: S.firstFrameMs, installMs: S.installMs, frameAt: S.lastFrame, panelMs: S.panelMs }),
+    stats: () => ({ frames: S.frames, drawMs: S.drawMs, firstFrameMs: S.firstFrameMs, installMs: S.installMs, frameAt: S.lastFrame, panelMs: S.panelMs, installParts: S.installParts }),
   };
   syncButtons();
   requestAnimationFrame(frame);
