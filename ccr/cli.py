@@ -71,6 +71,9 @@ def _parser() -> argparse.ArgumentParser:
 
     add_mcap(sub)
     add_annotate(sub)
+    from ccr.targets.web import command as view_command
+
+    view_command.add_parser(sub)
     return parser
 
 
@@ -229,6 +232,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _verify_file(args)
         if hasattr(args, "run"):
             return int(args.run(args))
+        if args.command == "view":
+            from ccr.targets.web.command import run as run_view
+
+            return run_view(args)
     except KeyboardInterrupt:
         print("ccr: interrupted", file=sys.stderr)
         return 130
