@@ -22,3 +22,15 @@ SIGMA_SHARE = 0.5
 #: The step (s) at which profiles are tabulated; linear interpolation of s at this step is off by
 #: at most a*h^2/8, about 3 micrometres.
 PROFILE_STEP = 0.005
+
+# --- Size limits (docs/decisions.md, "Size limits") --------------------------------------------
+#: The longest show a plan holds (s): 4 hours. The frontend refuses, at the instruction's line, a
+#: script whose show cannot end before it (every sample array grows with show time).
+MAX_SHOW_SECONDS = 4 * 3600.0
+#: The most samples a plan holds per robot: 4 hours at DEFAULT_DT is 720,000; a smaller --dt
+#: that would need more is refused before any array is allocated.
+MAX_SAMPLES_PER_ROBOT = 1_000_000
+#: The longest control string (characters): each character is an equal share of the move.
+MAX_CONTROL_LENGTH = 100
+#: The largest length or coordinate a script may give (m): ten kilometres, far beyond any stage.
+MAX_LENGTH = 10_000.0

@@ -63,7 +63,7 @@ class Diagnostic:
     def format(self) -> str:
         """``show.py:14: warning[forbidden-area]: message`` (the first location leads)."""
         where = f"{self.src[0]}: " if self.src else ""
-        return f"{where}{self.severity}[{self.code}]: {self.message}"
+        return one_line(f"{where}{self.severity}[{self.code}]: {self.message}")
 
     def to_json(self) -> dict[str, Any]:
         """The ``--report`` form of one diagnostic."""
@@ -76,6 +76,17 @@ class Diagnostic:
             "t_end": self.t_end,
             "src": [loc.to_json() for loc in self.src],
         }
+
+
+def one_line(text: str) -> str:
+    """``text`` with every unprintable character escaped (``\\n`` for a newline).
+
+    A diagnostic is one line a tool may match on; a robot name or a file name (from a script or a
+    plan file) with a newline in it must not be able to start a forged line of its own.
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 def error(

@@ -1,22 +1,95 @@
-"""Writing output files so that a reader never sees a torn one."""
+"""Writing output files so that a reader never sees a torn one.
+
+The new text goes to a temporary file beside the target (``.NAME.PID.RANDOM.tmp``) that then
+replaces it in one ``os.replace``.  The temporary name carries the writer's process id, so a later
+write can tell the leftovers of a killed writer (their process is gone) from a write still under
+way in another process, and removes them.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
+import time
 from pathlib import Path
+
+#: A temporary file whose name carries no process id is treated as abandoned after this long (s).
+STALE_AFTER = 600.0
 
 
 def write_atomic(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to ``path``: readers see the old file or the whole new one, never a part."""
+    """Write ``text`` to ``path``: readers see the old file or the whole new one, never a part.
+
+    The file gets the permissions a plain ``open(path, "w")`` would give it: an existing file's
+    mode is kept, a new one gets ``0o666`` less the umask (``mkstemp`` alone would make it 0600).
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    remove_stale_temporaries(target)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            os.fchmod(handle.fileno(), _mode_for(target))
             handle.write(text)
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _mode_for(target: Path) -> int:
+    try:
+        return target.stat().st_mode & 0o7777
+    except OSError:
+        return 0o666 & ~current_umask()
+
+
+def current_umask() -> int:
+    """The process's umask (read without changing it where Linux allows)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text(encoding="ascii").splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)  # no /proc: the classic read-by-setting, restored at once
+    os.umask(mask)
+    return mask
+
+
+def remove_stale_temporaries(target: Path, now: float | None = None) -> None:
+    """Delete ``.NAME.*.tmp`` files beside ``target`` left by writers that were killed mid-write.
+
+    A name with a process id is abandoned when that process is gone; an older name without one
+    when it is older than :data:`STALE_AFTER`.
+    """
+    prefix = f".{target.name}."
+    oldest = (time.time() if now is None else now) - STALE_AFTER
+    try:
+        candidates = [p for p in target.parent.iterdir() if p.name.startswith(prefix) and p.name.endswith(".tmp")]
+    except OSError:
+        return
+    for candidate in candidates:
+        with contextlib.suppress(OSError):
+            if _abandoned(candidate, candidate.name[len(prefix) :], oldest):
+                candidate.unlink()
+
+
+def _abandoned(candidate: Path, rest: str, oldest: float) -> bool:
+    """``rest`` is ``PID.RANDOM.tmp`` (or an older writer's ``RANDOM.tmp``)."""
+    pid_text = rest.split(".", 1)[0]
+    if pid_text.isdigit():
+        return not _process_alive(int(pid_text))
+    return candidate.stat().st_mtime < oldest
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # someone else's process (or a pid we cannot ask about): leave its file alone
+    return True

@@ -8,24 +8,33 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import math
+import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
+from ccr.defaults import MAX_SHOW_SECONDS
 from ccr.diagnostics import Diagnostic, ScriptError, SrcLoc, warning
 from ccr.frontend.srcloc import user_srcloc
 from ccr.frontend.units import SpeedConstant
 from ccr.ir import (
+    SPEED_STEP,
+    ArcSpec,
     Color,
+    ControlPlan,
     ForbiddenArea,
     Instruction,
     Pose,
+    PoseSpec,
     ReferencePoint,
     RobotDecl,
     RobotType,
     Scene,
     Script,
+    SegmentSpec,
     SpeedSettings,
     Sync,
+    WaitSpec,
 )
 
 SpeedValue = float | SpeedConstant
@@ -60,6 +69,12 @@ class _RobotState:
     initial_pose: Pose | None = None
     initial_src: SrcLoc | None = None
     moved: bool = False
+    # A lower bound on when the robot's last recorded instruction ends (s of show time), and the
+    # means to bound a moveTo's length without computing poses: the last position known exactly
+    # (the initial pose or a moveTo's target) and the longest distance driven since.
+    clock: float = 0.0
+    anchor: tuple[float, float] | None = None
+    travelled: float = 0.0
 
 
 @dataclass
@@ -84,6 +99,8 @@ class Recorder:
     global_speed: dict[str, _Setting] = field(default_factory=dict)
     robot_speed: dict[str, dict[str, _Setting]] = field(default_factory=dict)
     _clamp_warned: set[tuple[str, str, int]] = field(default_factory=set)
+    # Instructions called from a thread the script started (refused; reported when the run ends).
+    foreign_calls: list[ScriptError] = field(default_factory=list)
 
     # --- queries used by the vocabulary ---------------------------------------------------
 
@@ -145,8 +162,59 @@ class Recorder:
                 values[quantity] = value
         return SpeedSettings(values["maxSpeed"], values["acceleration"], values["deceleration"])
 
+    def advance_clock(
+        self, robot: Robot, kind: str, spec: SegmentSpec, speed: SpeedSettings, control: ControlPlan
+    ) -> None:
+        """Move ``robot``'s clock past this instruction; refuse it if the show would grow too long.
+
+        The bound is a lower one (length over the highest speed the move may reach), so a show
+        it refuses could never fit into :data:`MAX_SHOW_SECONDS`: the refusal comes at the user's
+        line, before any stage allocates samples for it.
+        """
+        state = self.robots[robot.name]
+        seconds = self._lower_bound_seconds(state, spec, speed, control)
+        state.clock += seconds
+        if state.clock > MAX_SHOW_SECONDS:
+            alone = f"this {kind} alone takes at least {seconds:.3g} s; " if seconds > MAX_SHOW_SECONDS / 2 else ""
+            raise ScriptError(
+                f"{kind}: {robot.name} would still be moving at {state.clock:.3g} s of show time "
+                f"({alone}a plan holds at most {MAX_SHOW_SECONDS:g} s, {MAX_SHOW_SECONDS / 3600:g} h); "
+                "check the number, or split the show",
+                user_srcloc(),
+            )
+
+    def _lower_bound_seconds(
+        self, state: _RobotState, spec: SegmentSpec, speed: SpeedSettings, control: ControlPlan
+    ) -> float:
+        if isinstance(spec, WaitSpec):
+            return spec.duration
+        if state.anchor is None and state.initial_pose is not None:
+            state.anchor = (state.initial_pose.x, state.initial_pose.y)
+        if isinstance(spec, PoseSpec):
+            ax, ay = state.anchor or (spec.target.x, spec.target.y)
+            # Triangle inequality: the robot is within `travelled` of the anchor.
+            length = max(0.0, math.hypot(spec.target.x - ax, spec.target.y - ay) - state.travelled)
+            state.anchor, state.travelled = (spec.target.x, spec.target.y), 0.0
+        elif isinstance(spec, ArcSpec):
+            length = spec.radius * math.radians(spec.angle)
+            state.travelled += length
+        else:
+            length = spec.distance
+            state.travelled += length
+        top_level = max((0, *control.levels))
+        fastest = min(state.robot.type.max_speed, speed.max_speed * SPEED_STEP**top_level)
+        return length / fastest
+
+    def synchronize_clocks(self, names: list[str]) -> None:
+        """A barrier: every participant goes on at the latest participant's clock."""
+        latest = max(self.robots[name].clock for name in names)
+        for name in names:
+            self.robots[name].clock = latest
+
     def to_script(self) -> Script:
         """Freeze the recording; checks that hold only for a whole script."""
+        if self.foreign_calls:
+            raise self.foreign_calls[0]
         if self.scene is None:
             raise ScriptError(
                 "the script declares no scene; start it with scene(width=..., depth=...) "
@@ -189,10 +257,32 @@ def _var(robot: Robot) -> str:
 _current: contextvars.ContextVar[Recorder | None] = contextvars.ContextVar("ccr_recorder", default=None)
 
 
+#: Every recording under way in this process, whichever thread runs it.
+_active: list[Recorder] = []
+_active_lock = threading.Lock()
+
+
 def current() -> Recorder:
-    """The recorder of the script being run, or an error if no script is being recorded."""
+    """The recorder of the script being run, or an error if no script is being recorded.
+
+    A thread started by the script does not see the recording (a ``ContextVar`` does not cross
+    threads, which is what keeps two compilations apart).  Its instructions would be lost
+    silently, so they are refused: the error is raised in that thread and also handed to every
+    recording under way, which fails with it at the line of the call when its script ends.
+    """
     rec = _current.get()
     if rec is None:
+        with _active_lock:
+            running = list(_active)
+        if running:
+            exc = ScriptError(
+                "a CCRScript instruction was called from another thread; call instructions from the "
+                "script itself (one thread), so that their order is the script's order",
+                user_srcloc(),
+            )
+            for other in running:
+                other.foreign_calls.append(exc)
+            raise exc
         raise ScriptError(
             "CCRScript instructions only work while CCR runs a script: use `ccr compile show.py` "
             "or ccr.compile_file('show.py')",
@@ -206,8 +296,12 @@ def recording(source: str) -> Iterator[Recorder]:
     """A fresh recording context for one script run."""
     rec = Recorder(source=source)
     token = _current.set(rec)
+    with _active_lock:
+        _active.append(rec)
     try:
         yield rec
     finally:
+        with _active_lock:
+            _active.remove(rec)
         _current.reset(token)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import sysconfig
 import types
 
 from ccr.diagnostics import SrcLoc
@@ -20,9 +21,29 @@ def is_ccr_file(filename: str) -> bool:
     return path == _CCR_DIR or path.startswith(_CCR_DIR + os.sep)
 
 
+def _library_dirs() -> tuple[str, ...]:
+    """Where Python's standard library and installed packages live (never the user's code)."""
+    names = ("stdlib", "platstdlib", "purelib", "platlib")
+    found = {os.path.abspath(path) for path in (sysconfig.get_path(name) for name in names) if path}
+    return tuple(sorted(found))
+
+
+_LIBRARY_DIRS = _library_dirs()
+
+
+def is_library_file(filename: str) -> bool:
+    """True for the standard library's and installed packages' files."""
+    try:
+        path = os.path.abspath(filename)
+    except (TypeError, ValueError):
+        return False
+    return any(path == lib or path.startswith(lib + os.sep) for lib in _LIBRARY_DIRS)
+
+
 def _is_user_frame(filename: str) -> bool:
-    # Frozen importlib and other "<...>" pseudo-files are Python's plumbing, never the user's.
-    return not is_ccr_file(filename) and not filename.startswith("<frozen")
+    # Frozen importlib and other "<...>" pseudo-files are Python's plumbing, never the user's; an
+    # error raised inside json or another library belongs at the user's line that called it.
+    return not is_ccr_file(filename) and not filename.startswith("<frozen") and not is_library_file(filename)
 
 
 def display_name(filename: str) -> str:

@@ -11,6 +11,7 @@ import numbers
 import os
 from typing import Any
 
+from ccr.defaults import MAX_CONTROL_LENGTH, MAX_LENGTH
 from ccr.diagnostics import ScriptError, SrcLoc
 from ccr.frontend.recorder import Recorder, Robot, _Setting, current
 from ccr.frontend.srcloc import user_srcloc
@@ -32,7 +33,7 @@ from ccr.ir import (
     WaitSpec,
     parse_control,
 )
-from ccr.ir.robot_types import EV3, HUMAN, calibrated, load_robot_type
+from ccr.ir.robot_types import EV3, HUMAN, MAX_NAME_LENGTH, calibrated, load_robot_type
 
 _SCENE_UNIT_HELP = {
     "sw": "the scene width",
@@ -66,18 +67,39 @@ def _number(value: object, what: str, instruction: str) -> float:
         value = float(value)
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _fail(f"{instruction}: {what} must be a number, not {_show(value)}")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # a huge integer (10**400) has no float
+        raise _fail(f"{instruction}: {what} is far too large ({_show(value)}); give a sensible number") from None
     if not math.isfinite(out):
         raise _fail(f"{instruction}: {what} is {out}; give a finite number")
     return out
 
 
+def _length(value: object, what: str, instruction: str) -> float:
+    """A length or coordinate in metres, at most :data:`MAX_LENGTH` from zero."""
+    out = _number(value, what, instruction)
+    if abs(out) > MAX_LENGTH:
+        raise _fail(
+            f"{instruction}: {what} is {out:g} m; lengths and coordinates lie within "
+            f"{MAX_LENGTH:g} m (is the value in millimetres?)"
+        )
+    return out
+
+
 def _show(value: object) -> str:
     if isinstance(value, str):
-        return f"the text {value!r}"
+        return f"the text {_clip(repr(value))}"
     if value is None:
         return "None"
-    return f"{type(value).__name__} {value!r}"
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return f"{type(value).__name__} {_clip(repr(value))}"
+
+
+def _clip(text: str) -> str:
+    """A value's text short enough for one diagnostic line."""
+    return text if len(text) <= 60 else f"{text[:40]}... ({len(text)} characters)"
 
 
 def _robot(value: object, instruction: str) -> Robot:
@@ -115,8 +137,8 @@ def _pose_args(args: tuple[Any, ...], instruction: str) -> tuple[Pose, tuple[Any
             f"{instruction} needs a pose: either x, y, heading or pose(x, y, heading) "
             f"after the robot ({len(args)} value{'s' if len(args) != 1 else ''} given)"
         )
-    x = _number(args[0], "x", instruction)
-    y = _number(args[1], "y", instruction)
+    x = _length(args[0], "x", instruction)
+    y = _length(args[1], "y", instruction)
     heading = _number(args[2], "the heading", instruction)
     return Pose(x, y, heading), args[3:]
 
@@ -151,6 +173,11 @@ def _extras(
 
 def _parse_control(raw: str | None, instruction: str) -> ControlPlan:
     """The control string parsed once, here; every later stage reads the parsed form."""
+    if isinstance(raw, str) and len(raw) > MAX_CONTROL_LENGTH:
+        raise _fail(
+            f"{instruction}: the control string has {len(raw)} characters; at most "
+            f"{MAX_CONTROL_LENGTH} are allowed (each character is an equal share of the move)"
+        )
     try:
         return parse_control(raw)
     except ValueError as exc:
@@ -160,6 +187,7 @@ def _parse_control(raw: str | None, instruction: str) -> ControlPlan:
 def _record(rec: Recorder, robot_: Robot, kind: str, spec: Any, control: ControlPlan) -> None:
     src = user_srcloc()
     speed = rec.speed_settings(robot_, src)
+    rec.advance_clock(robot_, kind, spec, speed, control)
     rec.events.append(Instruction(robot_.name, kind, spec, src, speed, control))
     rec.robots[robot_.name].moved = True
 
@@ -174,8 +202,8 @@ def scene(width: object = None, depth: object = None) -> None:
         raise _fail(f"the scene is already declared at {rec.scene.src}; declare it once")
     if width is None or depth is None:
         raise _fail("scene needs both sizes: scene(width=10, depth=5)")
-    w = _number(width, "the width", "scene")
-    d = _number(depth, "the depth", "scene")
+    w = _length(width, "the width", "scene")
+    d = _length(depth, "the depth", "scene")
     if w <= 0 or d <= 0:
         raise _fail(f"scene: width and depth must be positive (got {w:g} x {d:g})")
     rec.scene = Scene(w, d, src=user_srcloc())
@@ -194,7 +222,7 @@ def color(r: object, g: object, b: object) -> Color:
 
 def pose(x: object, y: object, heading: object) -> Pose:
     """A pose as a value: position (m) and compass heading (degrees)."""
-    return Pose(_number(x, "x", "pose"), _number(y, "y", "pose"), _number(heading, "the heading", "pose"))
+    return Pose(_length(x, "x", "pose"), _length(y, "y", "pose"), _number(heading, "the heading", "pose"))
 
 
 def robotType(base: RobotType | None = None, **changes: Any) -> RobotType:
@@ -219,12 +247,25 @@ def loadRobotType(path: object) -> RobotType:
         raise _fail(f"loadRobotType: {exc}") from None
 
 
+def _check_name(name: str, instruction: str) -> None:
+    """A name is one line of printable text: it appears in diagnostics, plan files and views."""
+    if len(name) > MAX_NAME_LENGTH:
+        raise _fail(f"{instruction}: the name has {len(name)} characters; at most {MAX_NAME_LENGTH} are allowed")
+    if not name.isprintable():
+        bad = next(c for c in name if not c.isprintable())
+        raise _fail(
+            f"{instruction}: the name {_clip(repr(name))} contains the unprintable character {bad!r}; "
+            "a name is one line of visible text"
+        )
+
+
 def robot(name: object, *args: object, type: RobotType | None = None) -> Robot:
     """Introduce a robot: ``robot("Nille", color(255, 128, 128))``, optionally with a type."""
     rec = current()
     rec.require_scene("robot")
     if not isinstance(name, str) or not name.strip():
         raise _fail(f"robot needs a name as text, e.g. robot(\"Nille\", color(255, 128, 128)), not {_show(name)}")
+    _check_name(name, "robot")
     rtype = type
     col: Color | None = None
     for value in args:
@@ -286,7 +327,7 @@ def _straight(kind: str, rob: object, args: tuple[Any, ...], control: str | None
     rec, robot_ = _placed_robot(rob, kind)
     if not args:
         raise _fail(f"{kind} needs a distance in metres: {kind}({_var(robot_)}, 2)")
-    distance = _number(args[0], "the distance", kind)
+    distance = _length(args[0], "the distance", kind)
     if distance < 0:
         other = "moveBacking" if kind == "move" else "move"
         raise _fail(f"{kind}: the distance must not be negative (got {distance:g}); use {other} to go the other way")
@@ -308,7 +349,7 @@ def _circle(kind: str, rob: object, args: tuple[Any, ...], control: str | None, 
     rec, robot_ = _placed_robot(rob, kind)
     if len(args) < 2:
         raise _fail(f"{kind} needs a radius (m) and an angle (degrees): {kind}({_var(robot_)}, 1, 90)")
-    radius = _number(args[0], "the radius", kind)
+    radius = _length(args[0], "the radius", kind)
     angle = _number(args[1], "the angle", kind)
     if radius <= 0:
         raise _fail(f"{kind}: the radius must be positive (got {radius:g} m)")
@@ -365,6 +406,9 @@ def synchronize(*robots: object) -> None:
             chosen.append(robot_.name)
     else:
         chosen = list(rec.robots)
+    if not chosen:
+        raise _fail("synchronize: there are no robots to synchronise yet; create them with robot(...) first")
+    rec.synchronize_clocks(chosen)
     rec.events.append(Sync(tuple(chosen), user_srcloc()))
 
 
@@ -427,7 +471,7 @@ def referencePoint(col: object, x: object, y: object) -> None:
     if not isinstance(col, Color):
         raise _fail(f"referencePoint: the first argument must be a colour like color(255, 0, 0), not {_show(col)}")
     rec.reference_points.append(
-        ReferencePoint(col, _number(x, "x", "referencePoint"), _number(y, "y", "referencePoint"), user_srcloc())
+        ReferencePoint(col, _length(x, "x", "referencePoint"), _length(y, "y", "referencePoint"), user_srcloc())
     )
 
 
@@ -437,9 +481,10 @@ def forbiddenArea(name: object, col: object, x1: object, y1: object, x2: object,
     rec.require_scene("forbiddenArea")
     if not isinstance(name, str):
         raise _fail(f"forbiddenArea: the first argument is its name as text, not {_show(name)}")
+    _check_name(name, "forbiddenArea")
     if not isinstance(col, Color):
         raise _fail(f"forbiddenArea: the second argument must be a colour like color(192, 255, 192), not {_show(col)}")
-    coords = [_number(v, f"corner value {i + 1}", "forbiddenArea") for i, v in enumerate((x1, y1, x2, y2))]
+    coords = [_length(v, f"corner value {i + 1}", "forbiddenArea") for i, v in enumerate((x1, y1, x2, y2))]
     if coords[0] == coords[2] or coords[1] == coords[3]:
         raise _fail("forbiddenArea: the two corners must differ in both x and y (the area would be empty)")
     src: SrcLoc | None = user_srcloc()
