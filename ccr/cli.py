@@ -1,32 +1,53 @@
 """The ``ccr`` command: parse arguments, call the library, print diagnostics, map exit codes.
 
-Exit codes of ``ccr compile``: 0 compiled (warnings allowed), 1 ``--verify`` found errors,
-2 the script or the command line is wrong, 3 CCR itself failed (a bug: please report it).
+Exit codes: 0 ok (warnings allowed), 1 ``--verify`` (or ``ccr verify``) found errors, 2 the script,
+the plan file or the command line is wrong, 3 CCR itself failed (a bug: please report it),
+130 interrupted (Ctrl-C).
+
+The work (running the script, fitting, verifying) happens in a child process and this process
+writes every output file.  That is what makes the exit code trustworthy: a script that calls
+``os._exit(0)`` or crashes the interpreter cannot pass for a compiled show, Ctrl-C stops at once
+even while a solver that swallows SIGINT is running, and a script's ``os.chdir`` cannot move the
+outputs.  Every output path is checked before the child starts.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import os
+import signal
 import sys
+import threading
 import traceback
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from ccr.defaults import DEFAULT_CLEARANCE, DEFAULT_DRIFT, DEFAULT_DT
-from ccr.diagnostics import CCRError, Diagnostic, report_json
+from ccr.diagnostics import CCRError, Diagnostic, error, one_line, report_json
 from ccr.fileio import write_atomic
 
 if TYPE_CHECKING:
+    from multiprocessing.connection import Connection
+    from multiprocessing.context import ForkContext, SpawnContext
+    from multiprocessing.process import BaseProcess
+
     from ccr.schedule import Plan
-    from ccr.verify import Report
 
 EXIT_OK = 0
 EXIT_VERIFY_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130
+
+#: The sensible ranges of the numeric flags (docs/decisions.md): a sample period from a millisecond
+#: to a second, a clearance of at most ten metres (beyond it every pair of robots collides, and
+#: absurd values crash the collision library).
+DT_RANGE = (0.001, 1.0)
+MAX_CLEARANCE = 10.0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -48,10 +69,10 @@ def _parser() -> argparse.ArgumentParser:
     _verify_options(comp, "with --verify: ")
     comp.add_argument(
         "--dt",
-        type=_positive,
+        type=_dt,
         default=DEFAULT_DT,
         metavar="S",
-        help=f"sample period of the plan (default {DEFAULT_DT} s)",
+        help=f"sample period of the plan, {DT_RANGE[0]:g} to {DT_RANGE[1]:g} s (default {DEFAULT_DT} s)",
     )
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
@@ -71,10 +92,11 @@ def _parser() -> argparse.ArgumentParser:
 def _verify_options(parser: argparse.ArgumentParser, prefix: str) -> None:
     parser.add_argument(
         "--clearance",
-        type=_non_negative,
+        type=_clearance,
         default=DEFAULT_CLEARANCE,
         metavar="M",
-        help=f"{prefix}safety margin around each footprint, in metres (default {DEFAULT_CLEARANCE:g})",
+        help=f"{prefix}safety margin around each footprint, 0 to {MAX_CLEARANCE:g} m "
+        f"(default {DEFAULT_CLEARANCE:g})",
     )
     parser.add_argument(
         "--drift",
@@ -87,17 +109,18 @@ def _verify_options(parser: argparse.ArgumentParser, prefix: str) -> None:
     parser.add_argument("--tchecker", metavar="FILE", help=f"{prefix}export the timing model for TChecker")
 
 
-def _positive(text: str) -> float:
+def _dt(text: str) -> float:
     value = _float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, not {text}")
+    low, high = DT_RANGE
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"must lie in {low:g}..{high:g} s (the EV3 runs at 0.02), not {text}")
     return value
 
 
-def _non_negative(text: str) -> float:
+def _clearance(text: str) -> float:
     value = _float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must not be negative, not {text}")
+    if not 0 <= value <= MAX_CLEARANCE:
+        raise argparse.ArgumentTypeError(f"must lie in 0..{MAX_CLEARANCE:g} m, not {text}")
     return value
 
 
@@ -112,10 +135,226 @@ def _float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, not {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a number, not {one_line(text)!r}") from None
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, not {text!r}")
     return value
+
+
+# --- output paths, checked before any work ------------------------------------------------------
+
+
+def output_path_problem(inputs: dict[str, Path], outputs: dict[str, Path]) -> str | None:
+    """Why one of ``outputs`` (flag -> path) cannot be written, or ``None`` when all can.
+
+    An output must not be an input (the script, the plan being verified) nor another output, must
+    not be a directory or a special file, and its folder must be creatable and writable.
+    """
+    seen: dict[str, str] = {}
+    for flag, path in outputs.items():
+        key = os.path.realpath(path)
+        for what, source in inputs.items():
+            if key == os.path.realpath(source) or _same_file(path, source):
+                return f"{flag} {path} would overwrite {what}; write the output to another file"
+        if key in seen:
+            return f"{seen[key]} and {flag} both name {path}; give each output its own file"
+        seen[key] = flag
+        problem = _unwritable(path)
+        if problem:
+            return f"{flag} {path}: {problem}"
+    return None
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _unwritable(path: Path) -> str | None:
+    if path.is_dir():
+        return "is a folder; give a file name"
+    if path.exists() and not path.is_file():
+        return "is not a regular file"
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"cannot be created: {parent} is a file, not a folder"
+    if not os.access(parent, os.W_OK | os.X_OK):
+        return f"cannot be written: no permission to write in {parent}"
+    return None
+
+
+def _out_dir_problem(out_dir: Path) -> str | None:
+    if out_dir.exists() and not out_dir.is_dir():
+        return f"--out {out_dir} is a file, not a folder; give a folder for plan.json"
+    return None
+
+
+# --- the child process ---------------------------------------------------------------------------
+
+Job = TypeVar("Job")
+
+
+@dataclass
+class Outcome:
+    """What the child sends back: the finished work, or the diagnostics that stopped it."""
+
+    errors: tuple[Diagnostic, ...] = ()
+    internal: str | None = None  # "Type: message" of an exception from inside CCR
+    trace: str = ""
+    plan_json: str = ""
+    headline: str = ""  # the "compiled ..." line
+    source: str = ""
+    duration: float = 0.0
+    diagnostics: tuple[Diagnostic, ...] = ()
+    verified: bool = False
+    ok: bool = True
+    summary: str = ""
+    summary_data: dict[str, Any] = field(default_factory=dict)
+    uppaal: str | None = None
+    tchecker: str | None = None
+
+
+@dataclass(frozen=True)
+class CompileJob:
+    """The compile's arguments, as the child needs them."""
+
+    script: str
+    dt: float
+    cache_dir: str | None
+    quiet: bool
+    verify: bool
+    clearance: float
+    drift: float
+    export_models: bool
+
+
+@dataclass(frozen=True)
+class VerifyJob:
+    """The verification of a plan file, as the child needs it."""
+
+    plan: str
+    clearance: float
+    drift: float
+    export_models: bool
+
+
+class ChildEndedError(Exception):
+    """The child process ended without sending an outcome."""
+
+    def __init__(self, exitcode: int | None) -> None:
+        super().__init__(exitcode)
+        self.exitcode = exitcode
+
+
+def run_in_child(work: Callable[[Job], Outcome], job: Job) -> Outcome:
+    """Run ``work(job)`` in a child process and return its outcome.
+
+    Ctrl-C here kills the child at once (it ignores SIGINT: a solver would swallow it anyway) and
+    raises ``KeyboardInterrupt``; a child that ends without an outcome raises :class:`ChildEndedError`.
+    """
+    # fork is immediate and needs no re-import; with threads running it is unsafe, so spawn then.
+    forkable = "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1
+    context: ForkContext | SpawnContext = (
+        multiprocessing.get_context("fork") if forkable else multiprocessing.get_context("spawn")
+    )
+    receiver, sender = context.Pipe(duplex=False)
+    child = context.Process(target=_child_main, args=(work, job, sender), daemon=True)
+    try:
+        child.start()
+        sender.close()
+        return _receive(child, receiver)
+    finally:
+        if child.is_alive():
+            child.kill()
+        child.join()
+        receiver.close()
+
+
+def _receive(child: BaseProcess, receiver: Connection) -> Outcome:
+    while True:
+        if receiver.poll(0.05):
+            try:
+                outcome = receiver.recv()
+            except EOFError:  # the child closed the pipe without sending (os._exit, a crash)
+                child.join()
+                raise ChildEndedError(child.exitcode) from None
+            if not isinstance(outcome, Outcome):
+                raise ChildEndedError(child.exitcode)
+            return outcome
+        if not child.is_alive() and not receiver.poll(0):
+            raise ChildEndedError(child.exitcode)
+
+
+def _child_main(work: Callable[[Job], Outcome], job: Job, sender: Connection) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C by ending this process
+    try:
+        outcome = work(job)
+    except CCRError as exc:
+        outcome = Outcome(errors=exc.diagnostics)
+    except BaseException as exc:  # a bug in CCR: the parent reports it with exit 3
+        outcome = Outcome(internal=f"{type(exc).__name__}: {exc}", trace=traceback.format_exc())
+    sender.send(outcome)
+    sender.close()
+
+
+def _compile_work(job: CompileJob) -> Outcome:
+    from ccr.compile import compile_file
+    from ccr.progress import TerminalProgress
+
+    result = compile_file(
+        job.script,
+        dt=job.dt,
+        cache_dir=job.cache_dir,
+        progress=None if job.quiet else TerminalProgress(),
+    )
+    plan = result.plan
+    segs = sum(len(rp.segments) for rp in plan.robots)
+    headline = (
+        f"compiled {plan.source}: {len(plan.robots)} robot{'s' if len(plan.robots) != 1 else ''}, "
+        f"{segs} segments, {len(plan.barriers)} barriers, show time {plan.duration:.2f} s"
+    )
+    outcome = Outcome(
+        plan_json=plan.dumps(),
+        headline=headline,
+        source=plan.source,
+        duration=plan.duration,
+        diagnostics=tuple(plan.diagnostics),
+    )
+    if job.verify:
+        _add_verification(outcome, plan, job.clearance, job.drift, job.export_models)
+    return outcome
+
+
+def _verify_work(job: VerifyJob) -> Outcome:
+    from ccr.schedule import PlanFileError, load_plan
+
+    try:
+        plan = load_plan(job.plan)
+    except PlanFileError as exc:
+        raise CCRError(error("script-error", str(exc))) from None
+    outcome = Outcome(source=plan.source, duration=plan.duration, diagnostics=tuple(plan.diagnostics))
+    _add_verification(outcome, plan, job.clearance, job.drift, job.export_models)
+    return outcome
+
+
+def _add_verification(outcome: Outcome, plan: Plan, clearance: float, drift: float, export_models: bool) -> None:
+    from ccr.verify import verify
+
+    report = verify(plan, clearance=clearance, drift=drift, export_models=export_models)
+    outcome.verified = True
+    outcome.diagnostics += tuple(report.diagnostics)
+    outcome.ok = report.ok
+    outcome.summary = report.summary
+    outcome.summary_data = report.summary_data
+    outcome.uppaal = report.uppaal_xml
+    outcome.tchecker = report.tchecker_text
+
+
+# --- the commands ------------------------------------------------------------------------------
 
 
 def _print_diagnostics(diagnostics: Sequence[Diagnostic]) -> None:
@@ -123,107 +362,125 @@ def _print_diagnostics(diagnostics: Sequence[Diagnostic]) -> None:
         print(diag.format(), file=sys.stderr)
 
 
+def _bad(message: str) -> int:
+    print(f"ccr: error: {one_line(message)}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _model_outputs(args: argparse.Namespace) -> dict[str, Path]:
+    outputs: dict[str, Path] = {}
+    for flag in ("report", "uppaal", "tchecker"):
+        value = getattr(args, flag)
+        if value:
+            outputs[f"--{flag}"] = Path(value).absolute()
+    return outputs
+
+
 def _compile(args: argparse.Namespace) -> int:
-    from ccr.compile import compile_file
-    from ccr.progress import TerminalProgress
-
     if (args.uppaal or args.tchecker) and not args.verify:
-        print("ccr: error: --uppaal and --tchecker need --verify", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    out_dir = Path(args.out)
-    report = Path(args.report) if args.report else None
-    try:
-        result = compile_file(
-            args.script,
-            dt=args.dt,
-            cache_dir=None if args.no_cache else out_dir / ".ccr-cache",
-            progress=None if args.quiet else TerminalProgress(),
-        )
-    except CCRError as exc:
-        _print_diagnostics(exc.diagnostics)
-        if report:
-            write_atomic(report, report_json(exc.diagnostics))
-        internal = any(d.code == "internal-error" for d in exc.diagnostics)
-        return EXIT_INTERNAL if internal else EXIT_BAD_INPUT
-    plan = result.plan
-    diagnostics: list[Diagnostic] = list(plan.diagnostics)
-    summary = ""
-    summary_data: dict[str, object] = {}
-    exit_code = EXIT_OK
-    if args.verify:
-        report_ = _run_verify(plan, args)
-        diagnostics.extend(report_.diagnostics)
-        summary = report_.summary
-        summary_data = report_.summary_data
-        if not report_.ok:
-            exit_code = EXIT_VERIFY_FAILED
-    write_atomic(out_dir / "plan.json", plan.dumps())
-    _print_diagnostics(diagnostics)
-    if report:
-        extra: dict[str, object] = {"duration": plan.duration}
-        if summary_data:
-            extra["summary"] = summary_data
-        write_atomic(report, report_json(diagnostics, **extra))
-    if not args.quiet:
-        segs = sum(len(rp.segments) for rp in plan.robots)
-        print(
-            f"compiled {plan.source}: {len(plan.robots)} robot{'s' if len(plan.robots) != 1 else ''}, "
-            f"{segs} segments, {len(plan.barriers)} barriers, show time {plan.duration:.2f} s "
-            f"-> {out_dir / 'plan.json'}"
-        )
-        if summary:
-            print(summary)
-    return exit_code
-
-
-def _run_verify(plan: Plan, args: argparse.Namespace) -> Report:
-    """Verify and write the timing-model exports the command line asked for."""
-    from ccr.verify import verify
-
-    result = verify(
-        plan,
+        return _bad("--uppaal and --tchecker need --verify")
+    out_dir = Path(args.out).absolute()
+    problem = _out_dir_problem(out_dir)
+    outputs = {"--out": out_dir / "plan.json", **_model_outputs(args)}
+    problem = problem or output_path_problem({"the script": Path(args.script).absolute()}, outputs)
+    if problem:
+        return _bad(problem)
+    job = CompileJob(
+        script=args.script,
+        dt=args.dt,
+        cache_dir=None if args.no_cache else str(out_dir / ".ccr-cache"),
+        quiet=args.quiet,
+        verify=args.verify,
         clearance=args.clearance,
         drift=args.drift,
         export_models=bool(args.uppaal or args.tchecker),
     )
-    if args.uppaal and result.uppaal_xml is not None:
-        write_atomic(args.uppaal, result.uppaal_xml)
-    if args.tchecker and result.tchecker_text is not None:
-        write_atomic(args.tchecker, result.tchecker_text)
-    return result
+    outcome = run_in_child(_compile_work, job)
+    report = outputs.get("--report")
+    if outcome.errors or outcome.internal:
+        return _failed(outcome, report)
+    write_atomic(out_dir / "plan.json", outcome.plan_json)
+    _write_results(outcome, outputs)
+    if not args.quiet:
+        print(f"{one_line(outcome.headline)} -> {out_dir / 'plan.json'}")
+        if outcome.summary:
+            print(outcome.summary)
+    return EXIT_OK if outcome.ok else EXIT_VERIFY_FAILED
+
+
+def _failed(outcome: Outcome, report: Path | None) -> int:
+    """Print and report what stopped the child; nothing else is written."""
+    errors = outcome.errors
+    if outcome.internal:
+        errors = (error("internal-error", f"CCR failed: {outcome.internal}; this is a bug in CCR, please report it"),)
+    _print_diagnostics(errors)
+    if outcome.internal and os.environ.get("CCR_DEBUG"):
+        print(outcome.trace, file=sys.stderr)
+    if report:
+        write_atomic(report, report_json(errors))
+    internal = any(d.code == "internal-error" for d in errors)
+    return EXIT_INTERNAL if internal else EXIT_BAD_INPUT
+
+
+def _write_results(outcome: Outcome, outputs: dict[str, Path]) -> None:
+    _print_diagnostics(outcome.diagnostics)
+    if "--uppaal" in outputs and outcome.uppaal is not None:
+        write_atomic(outputs["--uppaal"], outcome.uppaal)
+    if "--tchecker" in outputs and outcome.tchecker is not None:
+        write_atomic(outputs["--tchecker"], outcome.tchecker)
+    if "--report" in outputs:
+        extra: dict[str, object] = {"duration": outcome.duration}
+        if outcome.summary_data:
+            extra["summary"] = outcome.summary_data
+        write_atomic(outputs["--report"], report_json(outcome.diagnostics, **extra))
 
 
 def _verify_file(args: argparse.Namespace) -> int:
-    from ccr.schedule import PlanFileError, load_plan
-
-    try:
-        plan = load_plan(args.plan)
-    except PlanFileError as exc:
-        print(f"ccr: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    result = _run_verify(plan, args)
-    diagnostics = list(plan.diagnostics) + list(result.diagnostics)
-    _print_diagnostics(diagnostics)
-    if args.report:
-        write_atomic(args.report, report_json(diagnostics, duration=plan.duration, summary=result.summary_data))
+    outputs = _model_outputs(args)
+    problem = output_path_problem({"the plan": Path(args.plan).absolute()}, outputs)
+    if problem:
+        return _bad(problem)
+    job = VerifyJob(args.plan, args.clearance, args.drift, bool(args.uppaal or args.tchecker))
+    outcome = run_in_child(_verify_work, job)
+    if outcome.errors or outcome.internal:
+        return _failed(outcome, outputs.get("--report"))
+    _write_results(outcome, outputs)
     if not args.quiet:
-        print(f"verified {args.plan} (compiled from {plan.source})")
-        print(result.summary)
-    return EXIT_OK if result.ok else EXIT_VERIFY_FAILED
+        print(one_line(f"verified {args.plan} (compiled from {outcome.source})"))
+        print(outcome.summary)
+    return EXIT_OK if outcome.ok else EXIT_VERIFY_FAILED
+
+
+def _child_ended(exc: ChildEndedError) -> int:
+    code = exc.exitcode
+    if code is not None and code < 0:
+        name = signal.Signals(-code).name if -code in signal.valid_signals() else str(-code)
+        print(
+            f"ccr: internal error: CCR's worker process was killed by {name}; this is a bug in CCR "
+            "(or the machine ran out of memory), please report it with the script",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    print(
+        f"ccr: error: the script ended CCR's process itself (exit status {code}) before the plan was "
+        "made, with os._exit() or the like; remove that call. Nothing was written.",
+        file=sys.stderr,
+    )
+    return EXIT_BAD_INPUT
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ccr`` console command."""
     parser = _parser()
     args = parser.parse_args(argv)
+    commands = {"compile": _compile, "verify": _verify_file}
     try:
-        if args.command == "compile":
-            return _compile(args)
-        if args.command == "verify":
-            return _verify_file(args)
+        return commands[args.command](args)
     except KeyboardInterrupt:
-        print("ccr: interrupted", file=sys.stderr)
-        return 130
+        print("ccr: interrupted; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except ChildEndedError as exc:
+        return _child_ended(exc)
     except Exception as exc:  # a bug in CCR: say so plainly, keep the trace for the report
         print(
             f"ccr: internal error: {type(exc).__name__}: {exc}\n"
@@ -233,8 +490,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("CCR_DEBUG"):
             traceback.print_exc()
         return EXIT_INTERNAL
-    parser.error(f"unknown command {args.command}")
-    return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

@@ -133,16 +133,16 @@ class SceneUnit:
         return hash(self._name)
 
     def __lt__(self, other: Any) -> bool:
-        return float(self) < other
+        return bool(float(self) < other)
 
     def __le__(self, other: Any) -> bool:
-        return float(self) <= other
+        return bool(float(self) <= other)
 
     def __gt__(self, other: Any) -> bool:
-        return float(self) > other
+        return bool(float(self) > other)
 
     def __ge__(self, other: Any) -> bool:
-        return float(self) >= other
+        return bool(float(self) >= other)
 
 
 class SpeedConstant:

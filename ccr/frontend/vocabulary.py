@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from typing import Any
+from typing import Any, Literal
 
 from ccr.defaults import MAX_CONTROL_LENGTH, MAX_LENGTH
 from ccr.diagnostics import ScriptError, SrcLoc
@@ -22,7 +22,9 @@ from ccr.ir import (
     Color,
     ControlPlan,
     ForbiddenArea,
+    Gear,
     Instruction,
+    PathMode,
     Pose,
     PoseSpec,
     ReferencePoint,
@@ -305,12 +307,16 @@ def initialPose(rob: object, *args: object) -> None:
     state.initial_src = user_srcloc()
 
 
-def _move_to(kind: str, rob: object, args: tuple[Any, ...], control: str | None, mode: str) -> None:
+#: The path option's mode, by the option's script name.
+_MODE_OF: dict[str, PathMode] = {"forward": "forward", "backward": "backward", "smart": "smart"}
+
+
+def _move_to(kind: str, rob: object, args: tuple[Any, ...], control: str | None, mode: PathMode) -> None:
     rec, robot_ = _placed_robot(rob, kind)
     target, rest = _pose_args(args, kind)
     ctrl, option = _extras(rest, kind, allow_option=(kind == "moveTo"), control=control)
-    chosen = option.name if option is not None else mode
-    _record(rec, robot_, kind, PoseSpec(target, chosen), ctrl)  # type: ignore[arg-type]
+    chosen = _MODE_OF[option.name] if option is not None else mode
+    _record(rec, robot_, kind, PoseSpec(target, chosen), ctrl)
 
 
 def moveTo(rob: object, *args: Any, control: str | None = None) -> None:
@@ -323,7 +329,7 @@ def moveToBacking(rob: object, *args: Any, control: str | None = None) -> None:
     _move_to("moveToBacking", rob, args, control, "backward")
 
 
-def _straight(kind: str, rob: object, args: tuple[Any, ...], control: str | None, gear: int) -> None:
+def _straight(kind: str, rob: object, args: tuple[Any, ...], control: str | None, gear: Gear) -> None:
     rec, robot_ = _placed_robot(rob, kind)
     if not args:
         raise _fail(f"{kind} needs a distance in metres: {kind}({_var(robot_)}, 2)")
@@ -332,7 +338,7 @@ def _straight(kind: str, rob: object, args: tuple[Any, ...], control: str | None
         other = "moveBacking" if kind == "move" else "move"
         raise _fail(f"{kind}: the distance must not be negative (got {distance:g}); use {other} to go the other way")
     ctrl, _ = _extras(tuple(args[1:]), kind, allow_option=False, control=control)
-    _record(rec, robot_, kind, StraightSpec(distance, gear), ctrl)  # type: ignore[arg-type]
+    _record(rec, robot_, kind, StraightSpec(distance, gear), ctrl)
 
 
 def move(rob: object, *args: Any, control: str | None = None) -> None:
@@ -345,7 +351,9 @@ def moveBacking(rob: object, *args: Any, control: str | None = None) -> None:
     _straight("moveBacking", rob, args, control, -1)
 
 
-def _circle(kind: str, rob: object, args: tuple[Any, ...], control: str | None, side: str, gear: int) -> None:
+def _circle(
+    kind: str, rob: object, args: tuple[Any, ...], control: str | None, side: Literal["left", "right"], gear: Gear
+) -> None:
     rec, robot_ = _placed_robot(rob, kind)
     if len(args) < 2:
         raise _fail(f"{kind} needs a radius (m) and an angle (degrees): {kind}({_var(robot_)}, 1, 90)")
@@ -358,7 +366,7 @@ def _circle(kind: str, rob: object, args: tuple[Any, ...], control: str | None, 
         flipped = kind.replace("Right", "@").replace("Left", other["Left"]).replace("@", other["Right"])
         raise _fail(f"{kind}: the angle must not be negative (got {angle:g}); use {flipped} to turn the other way")
     ctrl, _ = _extras(tuple(args[2:]), kind, allow_option=False, control=control)
-    _record(rec, robot_, kind, ArcSpec(radius, angle, side, gear), ctrl)  # type: ignore[arg-type]
+    _record(rec, robot_, kind, ArcSpec(radius, angle, side, gear), ctrl)
 
 
 def circleRight(rob: object, *args: Any, control: str | None = None) -> None:

@@ -7,12 +7,13 @@ hold still until then.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import networkx as nx
 
-from ccr.defaults import DEFAULT_DT
-from ccr.diagnostics import Diagnostic
+from ccr.defaults import DEFAULT_DT, MAX_SAMPLES_PER_ROBOT, MAX_SHOW_SECONDS
+from ccr.diagnostics import CCRError, Diagnostic, error
 from ccr.ir import Motion
 from ccr.schedule.plan import (
     Plan,
@@ -43,6 +44,35 @@ def event_times(timeline: Timeline, durations: Mapping[tuple[str, int], float]) 
         else:
             finish[node] = ready
     return finish
+
+
+def check_plan_size(duration: float, dt: float, planned: Mapping[str, Sequence[PlannedSegment]]) -> None:
+    """Refuse a plan whose sample arrays would exceed the documented limits, before allocating them.
+
+    The frontend already refuses shows that cannot end within :data:`MAX_SHOW_SECONDS`; this
+    catches the rest (a show slower than that bound, a small ``dt``), at the line of the last
+    segment to end when the show time is at fault.
+    """
+    samples = math.floor(duration / dt) + 2
+    if samples <= MAX_SAMPLES_PER_ROBOT and duration <= MAX_SHOW_SECONDS:
+        return
+    last = max(
+        (ps for segs in planned.values() for ps in segs), key=lambda ps: ps.t_end, default=None
+    )
+    if duration > MAX_SHOW_SECONDS:
+        message = (
+            f"the show would last {duration:.4g} s; a plan holds at most {MAX_SHOW_SECONDS:g} s "
+            f"({MAX_SHOW_SECONDS / 3600:g} h): check this instruction's numbers, or split the show"
+        )
+        src = last.segment.src if last is not None else None
+    else:
+        message = (
+            f"the plan would hold {samples:,} samples per robot ({duration:.4g} s of show at dt = {dt:g} s); "
+            f"at most {MAX_SAMPLES_PER_ROBOT:,} are allowed: use a larger --dt "
+            f"(at least {duration / (MAX_SAMPLES_PER_ROBOT - 2):.2g} s)"
+        )
+        src = None
+    raise CCRError(error("script-error", message, src))
 
 
 def schedule(
@@ -78,6 +108,7 @@ def schedule(
             ready[(robot, barrier.segments_before(robot))] = release
         barriers.append(PlannedBarrier(barrier, release, tuple(arrivals)))
     duration = max(finish.values(), default=0.0)
+    check_plan_size(duration, dt, planned)
     times = sample_times(duration, dt)
     robots = []
     for decl in timeline.robots:
