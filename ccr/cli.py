@@ -14,6 +14,7 @@ outputs.  Every output path is checked before the child starts.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import math
 import multiprocessing
 import os
@@ -291,10 +292,20 @@ def _receive(child: BaseProcess, receiver: Connection) -> Outcome:
 
 def _child_main(work: Callable[[Job], Outcome], job: Job, sender: Connection) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C by ending this process
+    # A crash's C-level trace is for a bug report (CCR_DEBUG=1), not for every run's stderr.
+    if os.environ.get("CCR_DEBUG"):
+        faulthandler.enable()
+    else:
+        faulthandler.disable()
     try:
         outcome = work(job)
     except CCRError as exc:
         outcome = Outcome(errors=exc.diagnostics)
+    except KeyboardInterrupt as exc:  # SIGINT is ignored here, so the script raised it itself
+        from ccr.frontend.srcloc import traceback_srcloc
+
+        where = traceback_srcloc(exc.__traceback__)
+        outcome = Outcome(errors=(error("script-error", "the script raised KeyboardInterrupt; remove that", where),))
     except BaseException as exc:  # a bug in CCR: the parent reports it with exit 3
         outcome = Outcome(internal=f"{type(exc).__name__}: {exc}", trace=traceback.format_exc())
     sender.send(outcome)
