@@ -112,7 +112,7 @@ def _write(tmp: Path, text: str | None) -> None:
         (tmp / "show.py").write_text(text, encoding="utf-8")
 
 
-def _run_main(tmp: Path, capsys: pytest.CaptureFixture[str], *extra: str) -> tuple[int, str, str]:
+def _run_main(capsys: pytest.CaptureFixture[str], *extra: str) -> tuple[int, str, str]:
     code = main(["compile", "show.py", "--out", "out", "-q", *extra])
     captured = capsys.readouterr()
     return code, captured.out, captured.err
@@ -170,7 +170,7 @@ def test_good_script_writes_plan_and_report(
     monkeypatch.chdir(tmp_path)
     _write(tmp_path, GOOD)
     extra = ("--report", "report.json")
-    code, _, err = _run_main(tmp_path, capsys, *extra) if how == "main" else _run_subprocess(tmp_path, *extra)
+    code, _, err = _run_main(capsys, *extra) if how == "main" else _run_subprocess(tmp_path, *extra)
     assert code == 0, err
     assert "Traceback" not in err
     plan = json.loads((tmp_path / "out" / "plan.json").read_text(encoding="utf-8"))
@@ -228,7 +228,7 @@ def test_bad_script_exit_2_located_no_output(
     monkeypatch.chdir(tmp_path)
     _write(tmp_path, bad.text)
     extra = ("--report", "report.json")
-    code, _, err = _run_main(tmp_path, capsys, *extra) if how == "main" else _run_subprocess(tmp_path, *extra)
+    code, _, err = _run_main(capsys, *extra) if how == "main" else _run_subprocess(tmp_path, *extra)
     assert code == 2, err
     assert "Traceback" not in err, err
     assert "internal error" not in err, err

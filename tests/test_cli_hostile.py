@@ -110,20 +110,20 @@ FLAGS = [
 ]
 
 
-@pytest.mark.parametrize(("name", "flags"), FLAGS, ids=[n for n, _ in FLAGS])
-def test_numeric_flag_out_of_range_is_exit_2(
-    name: str, flags: tuple[str, ...], show_dir: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+@pytest.mark.usefixtures("show_dir")
+@pytest.mark.parametrize("flags", [pytest.param(f, id=n) for n, f in FLAGS])
+def test_numeric_flag_out_of_range_is_exit_2(flags: tuple[str, ...], capsys: pytest.CaptureFixture[str]) -> None:
     capsys.readouterr()
     code, err = _main(capsys, "compile", "show.py", "-q", *flags)
     assert code == 2, err
     assert flags[-2] in err and "Traceback" not in err, err
-    if name.startswith("clearance") or name.startswith("drift"):
+    if flags[0] == "--verify":
         code, err = _main(capsys, "verify", "old/plan.json", "-q", *flags[1:])
         assert code == 2 and flags[-2] in err, err
 
 
-def test_largest_clearance_verifies_without_crashing(show_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.usefixtures("show_dir")
+def test_largest_clearance_verifies_without_crashing(capsys: pytest.CaptureFixture[str]) -> None:
     """The top of the documented range reaches python-fcl and comes back (in the worker process)."""
     capsys.readouterr()
     code, err = _main(capsys, "verify", "old/plan.json", "-q", "--clearance", "10")
@@ -142,9 +142,9 @@ ROBOT_TYPES = [
 ]
 
 
-@pytest.mark.parametrize(("name", "expr"), ROBOT_TYPES, ids=[n for n, _ in ROBOT_TYPES])
+@pytest.mark.parametrize("expr", [pytest.param(e, id=n) for n, e in ROBOT_TYPES])
 def test_bad_robot_type_is_exit_2_at_its_line(
-    name: str, expr: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    expr: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.chdir(tmp_path)
     (tmp_path / "nan.json").write_text('{"footprint": {"length": NaN, "width": 0.2}}', encoding="utf-8")
@@ -171,9 +171,8 @@ ESCAPES = [
 
 
 @pytest.mark.parametrize("how", ["main", "subprocess"])
-@pytest.mark.parametrize(("name", "text", "code", "needle"), ESCAPES, ids=[e[0] for e in ESCAPES])
+@pytest.mark.parametrize(("text", "code", "needle"), [pytest.param(*e[1:], id=e[0]) for e in ESCAPES])
 def test_a_script_cannot_fake_a_result(
-    name: str,
     text: str,
     code: int,
     needle: str,
@@ -226,11 +225,11 @@ def test_ctrl_c_while_fitting_stops_at_once_and_writes_nothing(target: str, tmp_
         start_new_session=True,  # its own process group, as a terminal's foreground job
     )
     try:
-        deadline = time.monotonic() + 60
+        # Wait for the work to start: a worker process, or (a CCR that fits in-process) 3 s.
+        deadline = time.monotonic() + 3.0
         while not _children(proc.pid) and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.05)
         worker = _children(proc.pid)
-        assert worker, "the compile never started its worker"
         time.sleep(2.0)  # imports done, the script run, the fits under way
         assert proc.poll() is None, "the compile finished before the interrupt; make SLOW slower"
         sent = time.monotonic()
@@ -251,7 +250,8 @@ def test_ctrl_c_while_fitting_stops_at_once_and_writes_nothing(target: str, tmp_
     assert (tmp_path / "out" / "plan.json").read_text(encoding="utf-8") == "the old plan"
     assert not (tmp_path / "r.json").exists()
     assert not [p for p in (tmp_path / "out").iterdir() if p.name.endswith(".tmp")]
-    assert not Path(f"/proc/{worker[0]}").exists() or _is_zombie_or_other(worker[0], proc.pid)
+    for pid in worker:  # the worker is gone too, not fitting on in the background
+        assert not Path(f"/proc/{pid}").exists() or _is_zombie_or_other(pid, proc.pid)
 
 
 def _is_zombie_or_other(pid: int, parent: int) -> bool:
@@ -332,3 +332,23 @@ def test_instructions_from_a_thread_fail_the_compile(
     assert code == 2, err
     assert err.startswith("show.py:6: error[script-error]:") and "thread" in err, err
     assert "Traceback" not in err
+
+
+def test_with_threads_running_the_worker_is_spawned(
+    show_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """fork is unsafe beside running threads; the spawn route must give the same result."""
+    import threading
+
+    stop = threading.Event()
+    helper = threading.Thread(target=stop.wait, daemon=True)
+    helper.start()
+    try:
+        code, err = _main(capsys, "compile", "show.py", "-q", "--out", "spawned")
+    finally:
+        stop.set()
+        helper.join()
+    assert code == 0, err
+    spawned = json.loads((show_dir / "spawned" / "plan.json").read_text(encoding="utf-8"))
+    forked = json.loads((show_dir / "old" / "plan.json").read_text(encoding="utf-8"))
+    assert spawned["robots"] == forked["robots"]

@@ -59,7 +59,7 @@ BUILTIN_TYPES: dict[str, RobotType] = {t.name: t for t in (EV3, HUMAN)}
 #: The sensible range of every number of a robot type: (lowest, highest, unit). A value outside it
 #: is a typing mistake (a wheel in millimetres, a speed in deg/min), and a non-finite or absurd
 #: value would reach the collision library and the solvers, which do not survive it.  The ranges
-#: are documented in docs/robot-types.md and docs/decisions.md.
+#: are documented in docs/decisions.md ("Bad input").
 NUMBER_RANGES: dict[str, tuple[float, float, str]] = {
     "wheel_diameter": (0.005, 2.0, "m"),
     "track_width": (0.01, 5.0, "m"),
