@@ -30,6 +30,9 @@ MAX_SHOW_SECONDS = 4 * 3600.0
 #: The most samples a plan holds per robot: 4 hours at DEFAULT_DT is 720,000; a smaller --dt
 #: that would need more is refused before any array is allocated.
 MAX_SAMPLES_PER_ROBOT = 1_000_000
+#: The most samples a plan holds over all its robots: ten robots for 4 hours at DEFAULT_DT (7.2
+#: million) fit; each sample is nine float64 values, so this caps the arrays near 720 MB.
+MAX_SAMPLES = 10_000_000
 #: The longest control string (characters): each character is an equal share of the move.
 MAX_CONTROL_LENGTH = 100
 #: The largest length or coordinate a script may give (m): ten kilometres, far beyond any stage.

@@ -175,11 +175,11 @@ class Recorder:
         seconds = self._lower_bound_seconds(state, spec, speed, control)
         state.clock += seconds
         if state.clock > MAX_SHOW_SECONDS:
-            alone = f"this {kind} alone takes at least {seconds:.3g} s; " if seconds > MAX_SHOW_SECONDS / 2 else ""
+            alone = f"this {kind} alone takes at least {_seconds(seconds)}; " if seconds > MAX_SHOW_SECONDS / 2 else ""
             raise ScriptError(
-                f"{kind}: {robot.name} would still be moving at {state.clock:.3g} s of show time "
+                f"{kind}: {robot.name}'s part of the show would last at least {_seconds(state.clock)} "
                 f"({alone}a plan holds at most {MAX_SHOW_SECONDS:g} s, {MAX_SHOW_SECONDS / 3600:g} h); "
-                "check the number, or split the show",
+                "check the numbers, or split the show",
                 user_srcloc(),
             )
 
@@ -201,9 +201,14 @@ class Recorder:
         else:
             length = spec.distance
             state.travelled += length
+        rtype = state.robot.type
         top_level = max((0, *control.levels))
-        fastest = min(state.robot.type.max_speed, speed.max_speed * SPEED_STEP**top_level)
-        return length / fastest
+        fastest = min(rtype.max_speed, speed.max_speed * SPEED_STEP**top_level)
+        # From rest to rest under acceleration a and deceleration d takes at least
+        # sqrt(2 L (1/a + 1/d)); a hard end may use the type's limit, a joined (=) end none.
+        ramps = _ramp_share(control.start, speed.acceleration, rtype.max_acceleration)
+        ramps += _ramp_share(control.end, speed.deceleration, rtype.max_acceleration)
+        return max(length / fastest, math.sqrt(2.0 * length * ramps))
 
     def synchronize_clocks(self, names: list[str]) -> None:
         """A barrier: every participant goes on at the latest participant's clock."""
@@ -248,6 +253,17 @@ class Recorder:
             self.scene.src,
         )
         return Script(self.source, scene, tuple(decls), tuple(self.events), tuple(self.diagnostics))
+
+
+def _seconds(value: float) -> str:
+    return f"{value:.3g} s" if math.isfinite(value) else "more than 1e308 s"
+
+
+def _ramp_share(mode: str, setting: float, top: float) -> float:
+    """1/a of one end of a move for the time bound: 0 where the move joins its neighbour at speed."""
+    if mode in ("carry", "handover"):
+        return 0.0
+    return 1.0 / (top if mode == "hard" else min(setting, top))
 
 
 def _var(robot: Robot) -> str:

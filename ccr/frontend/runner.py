@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ccr.diagnostics import CCRError, ScriptError, SrcLoc, error
 from ccr.frontend.recorder import Recorder, recording
-from ccr.frontend.srcloc import display_name, is_ccr_file, traceback_srcloc
+from ccr.frontend.srcloc import display_name, is_ccr_file, is_user_file, traceback_srcloc
 from ccr.ir import Script
 
 
@@ -157,13 +157,22 @@ def _check_no_threads_left(before: set[threading.Thread], shown: str) -> None:
         )
 
 
+def _raised_in_ccr(tb: types.TracebackType | None) -> bool:
+    """True when CCR's code ran below the user's innermost frame (even if a library raised)."""
+    files: list[str] = []
+    while tb is not None:
+        files.append(tb.tb_frame.f_code.co_filename)
+        tb = tb.tb_next
+    below_user: list[str] = []
+    for name in files:
+        below_user = [] if is_user_file(name) else [*below_user, name]
+    return any(is_ccr_file(name) for name in below_user)
+
+
 def _script_exception(exc: Exception, namespace: dict[str, object]) -> CCRError:
     """A located diagnostic for an exception that escaped the user's script."""
     loc = traceback_srcloc(exc.__traceback__)
-    tb = exc.__traceback__
-    while tb is not None and tb.tb_next is not None:
-        tb = tb.tb_next
-    raised_in_ccr = tb is not None and is_ccr_file(tb.tb_frame.f_code.co_filename)
+    raised_in_ccr = _raised_in_ccr(exc.__traceback__)
     if isinstance(exc, NameError) and not raised_in_ccr:
         name = getattr(exc, "name", None)
         if name:

@@ -40,6 +40,11 @@ def is_library_file(filename: str) -> bool:
     return any(path == lib or path.startswith(lib + os.sep) for lib in _LIBRARY_DIRS)
 
 
+def is_user_file(filename: str) -> bool:
+    """True for the user's own files: neither CCR's, nor Python's plumbing, nor a library's."""
+    return _is_user_frame(filename)
+
+
 def _is_user_frame(filename: str) -> bool:
     # Frozen importlib and other "<...>" pseudo-files are Python's plumbing, never the user's; an
     # error raised inside json or another library belongs at the user's line that called it.

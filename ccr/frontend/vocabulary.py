@@ -35,7 +35,14 @@ from ccr.ir import (
     WaitSpec,
     parse_control,
 )
-from ccr.ir.robot_types import EV3, HUMAN, MAX_NAME_LENGTH, calibrated, load_robot_type
+from ccr.ir.robot_types import EV3, HUMAN, MAX_NAME_LENGTH, NUMBER_RANGES, calibrated, load_robot_type
+
+#: The smallest circle radius (m): no robot type turns tighter than its ``min_turn_radius`` range.
+MIN_RADIUS = NUMBER_RANGES["min_turn_radius"][0]
+#: The most robots a script may declare, and the most instructions, barriers, forbidden areas and
+#: reference points together: far beyond any stage, and far below what exhausts memory.
+MAX_ROBOTS = 100
+MAX_SCRIPT_ITEMS = 100_000
 
 _SCENE_UNIT_HELP = {
     "sw": "the scene width",
@@ -186,7 +193,17 @@ def _parse_control(raw: str | None, instruction: str) -> ControlPlan:
         raise _fail(f"{instruction}: {exc}") from None
 
 
+def _room_for_one_more(rec: Recorder, instruction: str) -> None:
+    items = len(rec.events) + len(rec.forbidden_areas) + len(rec.reference_points)
+    if items >= MAX_SCRIPT_ITEMS:
+        raise _fail(
+            f"{instruction}: the script already records {items:,} instructions, barriers and areas; "
+            f"at most {MAX_SCRIPT_ITEMS:,} are allowed (a loop that runs too often?)"
+        )
+
+
 def _record(rec: Recorder, robot_: Robot, kind: str, spec: Any, control: ControlPlan) -> None:
+    _room_for_one_more(rec, kind)
     src = user_srcloc()
     speed = rec.speed_settings(robot_, src)
     rec.advance_clock(robot_, kind, spec, speed, control)
@@ -280,6 +297,8 @@ def robot(name: object, *args: object, type: RobotType | None = None) -> Robot:
                 f"robot: unexpected argument {_show(value)}; write robot(\"{name}\", color(r, g, b)) "
                 f"or robot(\"{name}\", human, color(r, g, b))"
             )
+    if len(rec.robots) >= MAX_ROBOTS:
+        raise _fail(f"robot: a script declares at most {MAX_ROBOTS} robots; this would be robot {len(rec.robots) + 1}")
     if name in rec.robots:
         raise _fail(f"a robot named {name!r} already exists (at {rec.robots[name].robot.src}); names must differ")
     from ccr.frontend.recorder import _RobotState
@@ -361,6 +380,11 @@ def _circle(
     angle = _number(args[1], "the angle", kind)
     if radius <= 0:
         raise _fail(f"{kind}: the radius must be positive (got {radius:g} m)")
+    if radius < MIN_RADIUS:
+        raise _fail(
+            f"{kind}: a radius of {radius:g} m is tighter than any robot can turn; "
+            f"radii start at {MIN_RADIUS:g} m"
+        )
     if angle < 0:
         other = {"Right": "Left", "Left": "Right"}
         flipped = kind.replace("Right", "@").replace("Left", other["Left"]).replace("@", other["Right"])
@@ -416,6 +440,7 @@ def synchronize(*robots: object) -> None:
         chosen = list(rec.robots)
     if not chosen:
         raise _fail("synchronize: there are no robots to synchronise yet; create them with robot(...) first")
+    _room_for_one_more(rec, "synchronize")
     rec.synchronize_clocks(chosen)
     rec.events.append(Sync(tuple(chosen), user_srcloc()))
 
@@ -478,6 +503,7 @@ def referencePoint(col: object, x: object, y: object) -> None:
     rec.require_scene("referencePoint")
     if not isinstance(col, Color):
         raise _fail(f"referencePoint: the first argument must be a colour like color(255, 0, 0), not {_show(col)}")
+    _room_for_one_more(rec, "referencePoint")
     rec.reference_points.append(
         ReferencePoint(col, _length(x, "x", "referencePoint"), _length(y, "y", "referencePoint"), user_srcloc())
     )
@@ -495,6 +521,7 @@ def forbiddenArea(name: object, col: object, x1: object, y1: object, x2: object,
     coords = [_length(v, f"corner value {i + 1}", "forbiddenArea") for i, v in enumerate((x1, y1, x2, y2))]
     if coords[0] == coords[2] or coords[1] == coords[3]:
         raise _fail("forbiddenArea: the two corners must differ in both x and y (the area would be empty)")
+    _room_for_one_more(rec, "forbiddenArea")
     src: SrcLoc | None = user_srcloc()
     rec.forbidden_areas.append(ForbiddenArea(name, col, coords[0], coords[1], coords[2], coords[3], src=src))
 

@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 
 import networkx as nx
 
-from ccr.defaults import DEFAULT_DT, MAX_SAMPLES_PER_ROBOT, MAX_SHOW_SECONDS
+from ccr.defaults import DEFAULT_DT, MAX_SAMPLES, MAX_SAMPLES_PER_ROBOT, MAX_SHOW_SECONDS
 from ccr.diagnostics import CCRError, Diagnostic, error
 from ccr.ir import Motion
 from ccr.schedule.plan import (
@@ -54,7 +54,8 @@ def check_plan_size(duration: float, dt: float, planned: Mapping[str, Sequence[P
     segment to end when the show time is at fault.
     """
     samples = math.floor(duration / dt) + 2
-    if samples <= MAX_SAMPLES_PER_ROBOT and duration <= MAX_SHOW_SECONDS:
+    robots = max(1, len(planned))
+    if samples <= MAX_SAMPLES_PER_ROBOT and samples * robots <= MAX_SAMPLES and duration <= MAX_SHOW_SECONDS:
         return
     last = max(
         (ps for segs in planned.values() for ps in segs), key=lambda ps: ps.t_end, default=None
@@ -65,11 +66,18 @@ def check_plan_size(duration: float, dt: float, planned: Mapping[str, Sequence[P
             f"({MAX_SHOW_SECONDS / 3600:g} h): check this instruction's numbers, or split the show"
         )
         src = last.segment.src if last is not None else None
-    else:
+    elif samples > MAX_SAMPLES_PER_ROBOT:
         message = (
             f"the plan would hold {samples:,} samples per robot ({duration:.4g} s of show at dt = {dt:g} s); "
             f"at most {MAX_SAMPLES_PER_ROBOT:,} are allowed: use a larger --dt "
             f"(at least {duration / (MAX_SAMPLES_PER_ROBOT - 2):.2g} s)"
+        )
+        src = None
+    else:
+        message = (
+            f"the plan would hold {samples * robots:,} samples ({robots} robots, {duration:.4g} s of show at "
+            f"dt = {dt:g} s); at most {MAX_SAMPLES:,} are allowed: use a larger --dt "
+            f"(at least {duration * robots / (MAX_SAMPLES - 2 * robots):.2g} s) or a shorter show"
         )
         src = None
     raise CCRError(error("script-error", message, src))

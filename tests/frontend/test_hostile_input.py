@@ -149,6 +149,16 @@ SIZES = [
     Case("moveTo-far", ROBOT + "moveTo(nille, 9000, 0, north)\n", 5, "at least"),
     Case("moveTo-far-after-move", ROBOT + "move(nille, 1)\nmoveTo(nille, 9000, 2, north)\n", 6, "at least"),
     Case("many-waits", ROBOT + "for i in range(20000):\n    wait(nille, 1)\n", 6, "14400 s"),
+    Case("acceleration-1e-308", ROBOT + "acceleration(1e-308)\nmove(nille, 1)\n", 6, "more than 1e308 s"),
+    Case("deceleration-tiny", ROBOT + "deceleration(nille, 1e-9)\nmove(nille, 1)\n", 6, "4.47e+04 s"),
+    Case("radius-denormal", ROBOT + "circleRight(nille, 5e-324, 90)\n", 5, "tighter than any robot"),
+    Case("robots-101", HEADER + "for i in range(101):\n    robot(f'R{i}')\n", 4, "at most 100 robots"),
+    Case(
+        "items-100001",
+        HEADER + "for i in range(100001):\n    referencePoint(color(1, 1, 1), 0, 0)\n",
+        4,
+        "100,000",
+    ),
     Case(
         "barrier-carries-time",
         ROBOT + 'lamp = robot("Lamp")\ninitialPose(lamp, 2, 1, north)\nwait(nille, 10000)\n'
@@ -301,3 +311,18 @@ def test_every_case_body_is_valid_python() -> None:
     """Guard against a case failing for a typo of its own rather than for its class."""
     for case in MISTAKES + NUMBERS + SIZES + ESCAPES + LIBRARY_ERRORS + THREADS + NAMES:
         compile(textwrap.dedent(case.text), case.name, "exec")
+
+
+def test_a_library_error_under_ccr_code_is_internal(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The other side of locating library errors: json failing *inside CCR* is CCR's bug (exit 3)."""
+    import functools
+    import json
+
+    import ccr.frontend.vocabulary as vocabulary
+
+    monkeypatch.setattr(vocabulary, "user_srcloc", functools.partial(json.loads, "{"))
+    with pytest.raises(CCRError) as info:
+        run_source(ROBOT + "move(nille, 1)\n", "show.py")
+    (diag,) = info.value.diagnostics
+    assert diag.code == "internal-error", diag.format()
+    assert diag.src and diag.src[0].line == 2  # scene(...) is the first line to ask for its location

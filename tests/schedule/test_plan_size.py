@@ -42,6 +42,15 @@ def test_plans_within_the_limits_pass(duration: float, dt: float) -> None:
     check_plan_size(duration, dt, {})
 
 
+def test_many_robots_share_the_total() -> None:
+    """Twenty robots for four hours at the default step: 14.4 million samples, over the total."""
+    planned: dict[str, tuple[()]] = {f"R{i}": () for i in range(20)}
+    with pytest.raises(CCRError) as info:
+        check_plan_size(MAX_SHOW_SECONDS, 0.02, planned)
+    assert "20 robots" in info.value.diagnostics[0].message
+    check_plan_size(MAX_SHOW_SECONDS, 0.02, dict(list(planned.items())[:10]))
+
+
 def test_the_check_runs_before_sampling() -> None:
     """With dt = 1e-9 sampling would need 40 GB per array; the refusal must come first and fast."""
     with pytest.raises(CCRError) as info:
