@@ -188,6 +188,14 @@ def _unwritable(path: Path) -> str | None:
     return None
 
 
+def _input_problem(path: Path, what: str) -> str | None:
+    """A script or plan must be a regular file: a folder or a device (/dev/zero) would never end."""
+    if path.exists() and not path.is_file():
+        kind = "a folder" if path.is_dir() else "not a regular file"
+        return f"the {what} {path} is {kind}; give the {what}'s file name"
+    return None
+
+
 def _out_dir_problem(out_dir: Path) -> str | None:
     if out_dir.exists() and not out_dir.is_dir():
         return f"--out {out_dir} is a file, not a folder; give a folder for plan.json"
@@ -373,6 +381,11 @@ def _print_diagnostics(diagnostics: Sequence[Diagnostic]) -> None:
         print(diag.format(), file=sys.stderr)
 
 
+def _lines(text: str) -> str:
+    """A multi-line text whose lines cannot be forged by names inside it."""
+    return "\n".join(one_line(line) for line in text.splitlines())
+
+
 def _bad(message: str) -> int:
     print(f"ccr: error: {one_line(message)}", file=sys.stderr)
     return EXIT_BAD_INPUT
@@ -393,6 +406,7 @@ def _compile(args: argparse.Namespace) -> int:
     out_dir = Path(args.out).absolute()
     problem = _out_dir_problem(out_dir)
     outputs = {"--out": out_dir / "plan.json", **_model_outputs(args)}
+    problem = problem or _input_problem(Path(args.script), "script")
     problem = problem or output_path_problem({"the script": Path(args.script).absolute()}, outputs)
     if problem:
         return _bad(problem)
@@ -415,7 +429,7 @@ def _compile(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"{one_line(outcome.headline)} -> {out_dir / 'plan.json'}")
         if outcome.summary:
-            print(outcome.summary)
+            print(_lines(outcome.summary))
     return EXIT_OK if outcome.ok else EXIT_VERIFY_FAILED
 
 
@@ -448,7 +462,9 @@ def _write_results(outcome: Outcome, outputs: dict[str, Path]) -> None:
 
 def _verify_file(args: argparse.Namespace) -> int:
     outputs = _model_outputs(args)
-    problem = output_path_problem({"the plan": Path(args.plan).absolute()}, outputs)
+    plan_path = Path(args.plan)
+    problem = _input_problem(plan_path, "plan file")
+    problem = problem or output_path_problem({"the plan": plan_path.absolute()}, outputs)
     if problem:
         return _bad(problem)
     job = VerifyJob(args.plan, args.clearance, args.drift, bool(args.uppaal or args.tchecker))
@@ -458,7 +474,7 @@ def _verify_file(args: argparse.Namespace) -> int:
     _write_results(outcome, outputs)
     if not args.quiet:
         print(one_line(f"verified {args.plan} (compiled from {outcome.source})"))
-        print(outcome.summary)
+        print(_lines(outcome.summary))
     return EXIT_OK if outcome.ok else EXIT_VERIFY_FAILED
 
 
@@ -467,8 +483,8 @@ def _child_ended(exc: ChildEndedError) -> int:
     if code is not None and code < 0:
         name = signal.Signals(-code).name if -code in signal.valid_signals() else str(-code)
         print(
-            f"ccr: internal error: CCR's worker process was killed by {name}; this is a bug in CCR "
-            "(or the machine ran out of memory), please report it with the script",
+            f"ccr: internal error: CCR's worker process was killed by {name} (a crash in CCR, in a library "
+            "or in the script's own code, or the machine ran out of memory); please report it with the script",
             file=sys.stderr,
         )
         return EXIT_INTERNAL

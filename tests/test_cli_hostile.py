@@ -96,6 +96,26 @@ def test_output_that_would_clobber_is_refused_before_any_work(
     assert not (show_dir / "out").exists()
 
 
+INPUTS = [
+    pytest.param(("compile", "/dev/zero"), "/dev/zero", id="compile-a-device"),
+    pytest.param(("compile", "folder"), "folder", id="compile-a-folder"),
+    pytest.param(("verify", "/dev/zero"), "/dev/zero", id="verify-a-device"),
+    pytest.param(("verify", "folder"), "folder", id="verify-a-folder"),
+]
+
+
+@pytest.mark.usefixtures("show_dir")
+@pytest.mark.parametrize(("argv", "needle"), INPUTS)
+def test_an_input_that_is_not_a_file_is_refused(
+    argv: tuple[str, ...], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A device would be read for ever (memory), a folder gives a raw OSError."""
+    capsys.readouterr()
+    code, err = _main(capsys, *argv, "-q")
+    assert code == 2, err
+    assert needle in err and "Traceback" not in err, err
+
+
 # --- numbers that crashed python-fcl, through flags and scripts -------------------------------------
 
 FLAGS = [

@@ -23,12 +23,23 @@ from ccr.frontend.recorder import Recorder, recording
 from ccr.frontend.srcloc import display_name, is_ccr_file, is_user_file, traceback_srcloc
 from ccr.ir import Script
 
+#: The largest script file (bytes): ten megabytes of show is far beyond any choreography.
+MAX_SCRIPT_BYTES = 10_000_000
+
 
 def run_script(path: str | os.PathLike[str]) -> Script:
     """Run the script file at ``path`` and return what it recorded."""
     file = Path(path)
     shown = display_name(str(file))
+    if file.exists() and not file.is_file():
+        raise ScriptError(f"{shown} is not a script file (a folder or a device); check the file name", None)
     try:
+        if file.stat().st_size > MAX_SCRIPT_BYTES:
+            raise ScriptError(
+                f"{shown} has {file.stat().st_size:,} bytes; a script has at most {MAX_SCRIPT_BYTES:,} "
+                "(is it the right file?)",
+                None,
+            )
         raw = file.read_bytes()
     except FileNotFoundError:
         raise ScriptError(f"no script at {shown}: check the file name", None) from None

@@ -174,6 +174,14 @@ def test_oversized_show_is_refused_at_the_line(case: Case) -> None:
     _check(case)
 
 
+def test_an_oversized_script_file_is_refused_before_reading(tmp_path: Path) -> None:
+    show = tmp_path / "show.py"
+    show.write_bytes(HEADER.encode() + b"#" * 10_000_001)
+    with pytest.raises(CCRError) as info:
+        run_script(show)
+    assert "at most 10,000,000" in info.value.diagnostics[0].message
+
+
 def test_the_size_bound_refuses_nothing_that_fits() -> None:
     """The bound is a lower one: a long show inside the limit compiles (and lasts that long)."""
     plan = compile_source(ROBOT + "wait(nille, 3600)\nmove(nille, 1)\n", "show.py", dt=0.1).plan
