@@ -109,3 +109,44 @@ def test_the_reported_schema_breakers_are_refused(data: dict[str, Any], tmp_path
         compile_file(tmp_path / "show.py")
     (diag,) = info.value.diagnostics
     assert diag.code == "script-error" and diag.src and diag.src[0].line == 3, diag.format()
+
+
+def _edge_cases() -> list[Any]:
+    """Each range's two ends, one field at a time, plus the fastest and the hardest-accelerating types."""
+    cases: list[Any] = []
+    for name, (low, high, _) in NUMBER_RANGES.items():
+        cases += [pytest.param({name: low}, id=f"{name}-low"), pytest.param({name: high}, id=f"{name}-high")]
+    for key, (low, high, _) in FOOTPRINT_RANGES.items():
+        for end, value in (("low", low), ("high", high)):
+            footprint = {"length": 0.3, "width": 0.2, "offset": 0.0, key: value}
+            cases.append(pytest.param({"footprint": footprint}, id=f"footprint-{key}-{end}"))
+    cases.append(pytest.param({"max_wheel_speed": 20000, "wheel_diameter": 2, "std_speed": 100}, id="fastest"))
+    cases.append(
+        pytest.param(
+            {"max_wheel_acceleration": 200000, "wheel_diameter": 2, "max_jerk": 1000, "std_acceleration": 100},
+            id="hardest",
+        )
+    )
+    return cases
+
+
+@pytest.mark.slow  # 26 compiles with verification: minutes on a loaded machine
+@pytest.mark.parametrize("data", _edge_cases())
+def test_range_edges_compile_and_verify_or_are_refused(data: dict[str, Any], tmp_path: Path) -> None:
+    """The ends of every documented range reach the fits, Ruckig and python-fcl (at the widest
+    clearance) and come back: a schema-valid plan and a verdict, or a located refusal."""
+    from ccr.verify import verify
+
+    _write_json(tmp_path / "type.json", data)
+    (tmp_path / "show.py").write_text(
+        SHOW + "moveTo(r, 1, 3, east)\nq = robot('Q')\ninitialPose(q, 2, 1, north)\nmove(q, 1)\n", encoding="utf-8"
+    )
+    try:
+        plan = compile_file(tmp_path / "show.py").plan
+    except CCRError as exc:
+        assert {d.code for d in exc.diagnostics} <= {"script-error", "limit", "path"}, exc
+        assert all(d.src for d in exc.diagnostics), exc
+        return
+    assert not list(VALIDATOR.iter_errors(json.loads(plan.dumps())))
+    report = verify(plan, clearance=10.0)
+    assert report.diagnostics  # at ten metres of clearance the two robots always collide
