@@ -87,6 +87,12 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("--report", metavar="FILE", help="also write the diagnostics as JSON to FILE")
     _verify_options(ver, "")
     ver.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    # Target commands register themselves and set `run` (see each target's command module).
+    from ccr.targets.annotate.command import add_parser as add_annotate
+    from ccr.targets.mcap.command import add_parser as add_mcap
+
+    add_mcap(sub)
+    add_annotate(sub)
     return parser
 
 
@@ -502,7 +508,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     commands = {"compile": _compile, "verify": _verify_file}
     try:
-        return commands[args.command](args)
+        command = commands.get(args.command)
+        if command is not None:
+            return command(args)
+        if hasattr(args, "run"):
+            return int(args.run(args))
     except KeyboardInterrupt:
         print("ccr: interrupted; nothing was written", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -517,6 +527,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if os.environ.get("CCR_DEBUG"):
             traceback.print_exc()
         return EXIT_INTERNAL
+    parser.error(f"unknown command {args.command}")
+    return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import stat
 import tempfile
 import time
 from pathlib import Path
@@ -19,19 +20,25 @@ STALE_AFTER = 600.0
 
 
 def write_atomic(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to ``path``: readers see the old file or the whole new one, never a part.
+    """Write ``text`` to ``path``: readers see the old file or the whole new one, never a part."""
+    write_atomic_bytes(path, text.encode("utf-8"))
+
+
+def write_atomic_bytes(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` (binary formats such as MCAP), atomically like :func:`write_atomic`.
 
     The file gets the permissions a plain ``open(path, "w")`` would give it: an existing file's
-    mode is kept, a new one gets ``0o666`` less the umask (``mkstemp`` alone would make it 0600).
+    mode is kept (a script annotated in place stays executable), a new one gets ``0o666`` less the
+    umask (``mkstemp`` alone would make it 0600).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(target)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+        with os.fdopen(fd, "wb") as handle:
             os.fchmod(handle.fileno(), _mode_for(target))
-            handle.write(text)
+            handle.write(data)
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
@@ -41,7 +48,7 @@ def write_atomic(path: str | os.PathLike[str], text: str) -> None:
 
 def _mode_for(target: Path) -> int:
     try:
-        return target.stat().st_mode & 0o7777
+        return stat.S_IMODE(target.stat().st_mode)
     except OSError:
         return 0o666 & ~current_umask()
 

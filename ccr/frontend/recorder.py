@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from ccr.defaults import MAX_SHOW_SECONDS
 from ccr.diagnostics import Diagnostic, ScriptError, SrcLoc, warning
-from ccr.frontend.srcloc import user_srcloc
+from ccr.frontend.srcloc import CallTracker, user_srcloc
 from ccr.frontend.units import SpeedConstant
 from ccr.ir import (
     SPEED_STEP,
@@ -101,6 +101,8 @@ class Recorder:
     _clamp_warned: set[tuple[str, str, int]] = field(default_factory=set)
     # Instructions called from a thread the script started (refused; reported when the run ends).
     foreign_calls: list[ScriptError] = field(default_factory=list)
+    #: Numbers user-function calls, so each instruction's location carries its call chain.
+    calls: CallTracker = field(default_factory=CallTracker)
 
     # --- queries used by the vocabulary ---------------------------------------------------
 
@@ -320,4 +322,5 @@ def recording(source: str) -> Iterator[Recorder]:
         with _active_lock:
             _active.remove(rec)
         _current.reset(token)
+        rec.calls.release()
 

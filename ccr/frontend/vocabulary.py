@@ -204,7 +204,7 @@ def _room_for_one_more(rec: Recorder, instruction: str) -> None:
 
 def _record(rec: Recorder, robot_: Robot, kind: str, spec: Any, control: ControlPlan) -> None:
     _room_for_one_more(rec, kind)
-    src = user_srcloc()
+    src = user_srcloc(calls=rec.calls)
     speed = rec.speed_settings(robot_, src)
     rec.advance_clock(robot_, kind, spec, speed, control)
     rec.events.append(Instruction(robot_.name, kind, spec, src, speed, control))
@@ -442,7 +442,7 @@ def synchronize(*robots: object) -> None:
         raise _fail("synchronize: there are no robots to synchronise yet; create them with robot(...) first")
     _room_for_one_more(rec, "synchronize")
     rec.synchronize_clocks(chosen)
-    rec.events.append(Sync(tuple(chosen), user_srcloc()))
+    rec.events.append(Sync(tuple(chosen), user_srcloc(calls=rec.calls)))
 
 
 def _speed(quantity: str, args: tuple[Any, ...]) -> None:
