@@ -1,11 +1,22 @@
-"""Writing output files so that a reader never sees a torn one."""
+"""Writing output files so that a reader never sees a torn one.
+
+The new text goes to a temporary file beside the target (``.NAME.PID.RANDOM.tmp``) that then
+replaces it in one ``os.replace``.  The temporary name carries the writer's process id, so a later
+write can tell the leftovers of a killed writer (their process is gone) from a write still under
+way in another process, and removes them.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import stat
 import tempfile
+import time
 from pathlib import Path
+
+#: A temporary file whose name carries no process id is treated as abandoned after this long (s).
+STALE_AFTER = 600.0
 
 
 def write_atomic(path: str | os.PathLike[str], text: str) -> None:
@@ -14,16 +25,20 @@ def write_atomic(path: str | os.PathLike[str], text: str) -> None:
 
 
 def write_atomic_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` (binary formats such as MCAP), atomically like :func:`write_atomic`."""
+    """Write ``data`` to ``path`` (binary formats such as MCAP), atomically like :func:`write_atomic`.
+
+    The file gets the permissions a plain ``open(path, "w")`` would give it: an existing file's
+    mode is kept (a script annotated in place stays executable), a new one gets ``0o666`` less the
+    umask (``mkstemp`` alone would make it 0600).
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    remove_stale_temporaries(target)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
+            os.fchmod(handle.fileno(), _mode_for(target))
             handle.write(data)
-        # mkstemp makes the file private (0600); give it the mode a plain open() would, or keep
-        # the mode of the file it replaces (a script annotated in place stays executable).
-        os.chmod(tmp, _mode_for(target))
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):
@@ -34,7 +49,54 @@ def write_atomic_bytes(path: str | os.PathLike[str], data: bytes) -> None:
 def _mode_for(target: Path) -> int:
     try:
         return stat.S_IMODE(target.stat().st_mode)
-    except FileNotFoundError:
-        umask = os.umask(0)
-        os.umask(umask)
-        return 0o666 & ~umask
+    except OSError:
+        return 0o666 & ~current_umask()
+
+
+def current_umask() -> int:
+    """The process's umask (read without changing it where Linux allows)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text(encoding="ascii").splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)  # no /proc: the classic read-by-setting, restored at once
+    os.umask(mask)
+    return mask
+
+
+def remove_stale_temporaries(target: Path, now: float | None = None) -> None:
+    """Delete ``.NAME.*.tmp`` files beside ``target`` left by writers that were killed mid-write.
+
+    A name with a process id is abandoned when that process is gone; an older name without one
+    when it is older than :data:`STALE_AFTER`.
+    """
+    prefix = f".{target.name}."
+    oldest = (time.time() if now is None else now) - STALE_AFTER
+    try:
+        candidates = [p for p in target.parent.iterdir() if p.name.startswith(prefix) and p.name.endswith(".tmp")]
+    except OSError:
+        return
+    for candidate in candidates:
+        with contextlib.suppress(OSError):
+            if _abandoned(candidate, candidate.name[len(prefix) :], oldest):
+                candidate.unlink()
+
+
+def _abandoned(candidate: Path, rest: str, oldest: float) -> bool:
+    """``rest`` is ``PID.RANDOM.tmp`` (or an older writer's ``RANDOM.tmp``)."""
+    pid_text = rest.split(".", 1)[0]
+    if pid_text.isdigit():
+        return not _process_alive(int(pid_text))
+    return candidate.stat().st_mtime < oldest
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # someone else's process (or a pid we cannot ask about): leave its file alone
+    return True
