@@ -221,8 +221,9 @@ def test_a_script_cannot_fake_a_result(
 
 # --- Ctrl-C while IPOPT fits paths ----------------------------------------------------------------
 
-# 120 turning moveTo's with --no-cache: many seconds of CasADi/IPOPT fitting on any machine.
-SLOW = ROBOT + "for i in range(120):\n    moveTo(nille, -4 + (i % 8), 1 + (i % 3), (i * 77) % 360)\n"
+# 600 turning moveTo's, no two alike (identical relative fits are shared), with --no-cache: about
+# 15 s of CasADi/IPOPT fitting on a quiet machine, far longer than the test waits before Ctrl-C.
+SLOW = ROBOT + "for i in range(600):\n    moveTo(nille, -4 + (i * 0.37) % 8, 1 + (i * 0.53) % 3, (i * 77) % 360)\n"
 
 
 def _children(pid: int) -> list[int]:
