@@ -102,9 +102,16 @@ def render(phases: list[dict[str, Any]], order_seed: int | None) -> str:
 
 
 def without_src(doc: object) -> object:
-    """The plan document with script locations removed (they move when lines are reordered)."""
+    """The plan document with script locations removed (they move when lines are reordered).
+
+    Diagnostics are listed in line order, so reordering lines reorders them: compare them as a set.
+    """
     if isinstance(doc, dict):
-        return {k: without_src(v) for k, v in doc.items() if k != "src"}
+        out = {k: without_src(v) for k, v in doc.items() if k != "src"}
+        diagnostics = out.get("diagnostics")
+        if isinstance(diagnostics, list):
+            out["diagnostics"] = sorted(diagnostics, key=repr)
+        return out
     if isinstance(doc, list):
         return [without_src(v) for v in doc]
     return doc

@@ -66,59 +66,139 @@ _SBEND_POOR = 1.5
 _SBEND_STOP_WORTH = 1.5
 
 
+#: A curvature a path must start or end with: the ``(gear, curvature 1/m)`` of an ``=`` neighbour.
+Pin = tuple[Gear, float]
+#: How far (1/m) a fitted boundary curvature may miss its pin before it is snapped onto it.
+_PIN_TOL = 1e-6
+#: A piece this short (m) at a pinned end is solver noise and goes before the snap.
+_NOISE = 1e-12
+
+
+@dataclass(frozen=True, slots=True)
+class Joins:
+    """The curvature each ``=`` neighbour has where it meets a move, or ``None`` where free.
+
+    ``start`` is the previous move's end, ``end`` the next move's start.  A pin binds only a path
+    whose first (last) gear phase drives in the pin's gear: in the other gear the robot stops at
+    the join anyway, and where it stands its curvature may change freely.
+    """
+
+    start: Pin | None = None
+    end: Pin | None = None
+
+
+#: No ``=`` neighbour at either end: the curvature is free where the robot starts and stops.
+FREE = Joins()
+
+
 @dataclass(frozen=True, slots=True)
 class _Interval:
     gear: Gear
     phase: int
     transition: bool
+    #: A zero-length marker of a pinned boundary curvature (its length is held at 0).
+    pinned: bool = False
+
+
+#: A part of a word while it is structured: (gear, length, curvature, pinned marker).
+_Part = tuple[Gear, float, float, bool]
+
+
+@dataclass(frozen=True, slots=True)
+class _Structure:
+    """Intervals of a word, their warm start (length, sigma, curvature at start), and the pins
+    that apply to it (``None`` where the boundary curvature is free)."""
+
+    intervals: list[_Interval]
+    guess: list[tuple[float, float, float]]
+    start: Pin | None = None
+    end: Pin | None = None
+
+    @property
+    def solvable(self) -> bool:
+        """Whether the NLP has at least as many free variables as equality constraints
+        (the end pose, and a pinned end curvature); CasADi warns about one that has not."""
+        n_phases = self.intervals[-1].phase + 1 if self.intervals else 0
+        free = sum(not iv.pinned for iv in self.intervals) + n_phases - (self.start is not None)
+        return free >= 3 + (self.end is not None)
 
 
 def _structure(
-    word: Word, keep_inner_zeros: bool = True, flexible: bool = False
-) -> tuple[list[_Interval], list[tuple[float, float, float]]]:
-    """Intervals of the word and their warm start (length, sigma, curvature at start).
+    word: Word, keep_inner_zeros: bool = True, flexible: bool = False, joins: Joins = FREE
+) -> _Structure:
+    """Intervals of the word and their warm start, with the boundary curvatures ``joins`` pins.
 
     Zero-length parts at either end of a phase carry nothing and go (so do phases left empty:
-    a cusp without travel, whose neighbours then join one phase).  Zero-length parts inside a
-    phase stay if ``keep_inner_zeros``: a CSC word with S = 0 still needs its line once the
-    corners become clothoids.  With ``flexible`` every transition is two intervals of opposite
-    ramp direction, so the curvature may overshoot and come back (short S-bends need that).
+    a cusp without travel, whose neighbours then join one phase), except at a pinned boundary,
+    where a zero-length arc is room for the curvature to turn from the pin to the word.
+    Zero-length parts inside a phase stay if ``keep_inner_zeros``: a CSC word with S = 0 still
+    needs its line once the corners become clothoids.  With ``flexible`` every transition is two
+    intervals of opposite ramp direction, so the curvature may overshoot and come back (short
+    S-bends need that).  A pin becomes a zero-length marker part of the pinned curvature at its
+    end of the path, so the usual transition joins it to the word.
     """
-    phases: list[list[tuple[Gear, float, float]]] = []
+    phases: list[list[_Part]] = []
     for g, ln, k in word.parts:
         if phases and phases[-1][-1][0] == g:
-            phases[-1].append((g, ln, k))
+            phases[-1].append((g, ln, k, False))
         else:
-            phases.append([(g, ln, k)])
-    parts: list[tuple[Gear, float, float]] = []
-    for ph in phases:
-        while ph and ph[0][1] <= 1e-9:
-            ph.pop(0)
-        while ph and ph[-1][1] <= 1e-9:
-            ph.pop()
-        parts.extend(p for p in ph if keep_inner_zeros or p[1] > 1e-9)
-    merged: list[tuple[Gear, float, float]] = []
-    for g, ln, k in parts:
+            phases.append([(g, ln, k, False)])
+    start = joins.start if joins.start is not None and phases and phases[0][0][0] == joins.start[0] else None
+    end = joins.end if joins.end is not None and phases and phases[-1][-1][0] == joins.end[0] else None
+    parts: list[_Part] = []
+    for i, ph in enumerate(phases):
+        lo, hi = 0, len(ph)
+        if not (i == 0 and start is not None):
+            while lo < hi and ph[lo][1] <= 1e-9:
+                lo += 1
+        if not (i == len(phases) - 1 and end is not None):
+            while hi > lo and ph[hi - 1][1] <= 1e-9:
+                hi -= 1
+        parts.extend(p for p in ph[lo:hi] if keep_inner_zeros or p[1] > 1e-9)
+    if start is not None and parts and parts[0][0] == start[0]:
+        parts.insert(0, (start[0], 0.0, start[1], True))
+    else:
+        start = None
+    if end is not None and parts and parts[-1][0] == end[0]:
+        parts.append((end[0], 0.0, end[1], True))
+    else:
+        end = None
+    intervals, guess = _intervals(_merge(parts), flexible)
+    return _Structure(intervals, guess, start, end)
+
+
+def _merge(parts: list[_Part]) -> list[_Part]:
+    """Consecutive parts of one gear and curvature as one (a marker merged with a part is none)."""
+    merged: list[_Part] = []
+    for g, ln, k, pinned in parts:
         if merged and merged[-1][0] == g and abs(merged[-1][2] - k) < 1e-12:
-            merged[-1] = (g, merged[-1][1] + ln, k)
+            last = merged[-1]
+            merged[-1] = (g, last[1] + ln, last[2] if last[3] else k, last[3] and pinned)
         else:
-            merged.append((g, ln, k))
+            merged.append((g, ln, k, pinned))
+    return merged
+
+
+def _intervals(
+    merged: list[_Part], flexible: bool
+) -> tuple[list[_Interval], list[tuple[float, float, float]]]:
+    """One interval per part plus a transition (two if ``flexible``) between parts of one gear."""
     intervals: list[_Interval] = []
     guess: list[tuple[float, float, float]] = []
     phase = -1
-    prev: tuple[Gear, float, float] | None = None
-    for g, ln, k in merged:
+    prev: _Part | None = None
+    for g, ln, k, pinned in merged:
         if prev is None or prev[0] != g:
             phase += 1
-        elif prev is not None:
+        else:
             intervals.append(_Interval(g, phase, True))
             guess.append((0.0, 0.0, prev[2]))  # length and sigma filled in by _warm
             if flexible:
                 intervals.append(_Interval(g, phase, True))
                 guess.append((-1.0, 0.0, prev[2]))  # the counter-ramp (marked by length -1)
-        intervals.append(_Interval(g, phase, False))
+        intervals.append(_Interval(g, phase, False, pinned))
         guess.append((ln, 0.0, k))
-        prev = (g, ln, k)
+        prev = (g, ln, k, pinned)
     return intervals, guess
 
 
@@ -134,8 +214,9 @@ def _warm(
     taking half its length from the part before and half from the part after (but never more
     than half of a part: a length starting on its bound 0 stalls IPOPT).
     """
-    # Zero-length parts start slightly inside their bound (l >= 0), where IPOPT moves freely.
-    lengths = [max(g[0], 1e-3) for g in guess]
+    # Zero-length parts start slightly inside their bound (l >= 0), where IPOPT moves freely;
+    # pin markers stay at their length 0.
+    lengths = [0.0 if iv.pinned else max(g[0], 1e-3) for iv, g in zip(intervals, guess, strict=True)]
     sigmas = [0.0] * len(guess)
     for j, iv in enumerate(intervals):
         if not iv.transition:
@@ -220,8 +301,14 @@ class _Solver:
         target: tuple[float, float, float],
         warm: tuple[list[float], list[float], list[float]],
         k_max: float,
+        pins: _Structure | None = None,
     ) -> tuple[list[float], list[float], list[float]] | None:
-        """Lengths, sigmas and phase-start curvatures, or ``None`` if IPOPT did not converge."""
+        """Lengths, sigmas and phase-start curvatures, or ``None`` if IPOPT did not converge.
+
+        ``pins`` (a structure of this solver's pattern) holds its marker intervals at length 0,
+        the first phase's start curvature at ``pins.start`` and the path's end curvature at
+        ``pins.end`` where those are set.
+        """
         n, npk = self.n, self.n_phases
         kb = k_max * (1.0 - _MARGIN)
         z0 = np.concatenate([warm[0], np.clip(warm[2], -kb, kb)])
@@ -229,6 +316,17 @@ class _Solver:
         ubx = np.concatenate([np.full(n, np.inf), np.full(npk, kb)])
         lbg = np.concatenate([np.zeros(3), np.full(n, -kb)])
         ubg = np.concatenate([np.zeros(3), np.full(n, kb)])
+        if pins is not None:
+            ubx[:n][[iv.pinned for iv in pins.intervals]] = 0.0
+            # A pin may sit on k_max itself (a circle of the minimum radius): the curvature
+            # bounds then reach it; the caller clips solver noise beyond k_max.
+            bound = max([kb] + [abs(p[1]) for p in (pins.start, pins.end) if p is not None])
+            lbx[n:], ubx[n:] = -bound, bound
+            lbg[3:], ubg[3:] = -bound, bound
+            if pins.start is not None:
+                z0[n] = lbx[n] = ubx[n] = pins.start[1]
+            if pins.end is not None:
+                lbg[-1] = ubg[-1] = pins.end[1]
         par = np.concatenate([np.array(target), warm[1]])
         with _quiet():
             sol = self.nlp(x0=z0, p=par, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
@@ -344,6 +442,7 @@ def fit_word(
     k_max: float,
     s_max: float,
     tried: set[tuple[object, ...]] | None = None,
+    joins: Joins = FREE,
 ) -> tuple[PathPiece, ...] | None:
     """Fit one warm-start word; ``None`` if IPOPT fails or every result misses the target.
 
@@ -352,29 +451,32 @@ def fit_word(
     poorer one is kept while the others are tried, because IPOPT sometimes lands in a local
     optimum that winds round a full extra loop each way, which another warm start avoids.
     ``tried`` collects structures already fitted (by other candidate words) and skips them.
+    ``joins`` pins the curvature at either end (see :class:`Joins`).
     """
     yaw_end = integrate_parts(word.parts)[2]
     best: tuple[PathPiece, ...] | None = None
     best_len = math.inf
     for keep, flexible in _STRUCTURES:
-        intervals, guess = _structure(word, keep, flexible)
-        if not intervals:
+        st = _structure(word, keep, flexible, joins)
+        if not st.intervals:
             return None
-        if not any(iv.transition for iv in intervals):
+        if not any(iv.transition for iv in st.intervals):
             # Curvature jumps only at standstills (start, cusps, end): the word itself is
             # already hybrid-curvature feasible, and shortest.  (The NLP would be overconstrained.)
             whole = tuple(
                 PathPiece(iv.gear, g[0], g[2], g[2])
-                for iv, g in zip(intervals, guess, strict=True)
+                for iv, g in zip(st.intervals, st.guess, strict=True)
                 if g[0] > 0.0
             )
-            return whole or (PathPiece(1, 0.0, 0.0, 0.0),)
+            return _snap(whole or (PathPiece(1, 0.0, 0.0, 0.0),), joins)
         if tried is not None:
-            key = (_pattern_key(intervals, guess), round(yaw_end, 9))
+            key = (_pattern_key(st.intervals, st.guess), round(yaw_end, 9))
             if key in tried:
                 continue
             tried.add(key)
-        for pieces in _fit_structure(rel, yaw_end, intervals, guess, k_max, s_max):
+        if not st.solvable:
+            continue
+        for pieces in _fit_structure(rel, yaw_end, st, k_max, s_max, joins):
             length = float(sum(p.length for p in pieces))
             if length < best_len:
                 best, best_len = pieces, length
@@ -386,32 +488,72 @@ def fit_word(
 def _fit_structure(
     rel: tuple[float, float, float],
     yaw_end: float,
-    intervals: list[_Interval],
-    guess: list[tuple[float, float, float]],
+    st: _Structure,
     k_max: float,
     s_max: float,
+    joins: Joins,
 ) -> Iterator[tuple[PathPiece, ...]]:
     """Accepted fits of one structure, one per warm start that converges (lazily)."""
+    intervals = st.intervals
     solver = _solver(intervals)
     # Warm starts tried in turn: corners smoothed symmetrically; the word's parts kept whole;
     # and the latter with the phases starting straight (IPOPT stalls now and then on a start
     # where many bounds are active at once).
     for borrow, straight in _WARM_STARTS:
-        lengths, sigmas, kappas = _warm(intervals, guess, s_max, borrow)
+        lengths, sigmas, kappas = _warm(intervals, st.guess, s_max, borrow)
         warm = (lengths, sigmas, [0.0] * len(kappas) if straight else kappas)
-        sol = solver.solve((rel[0], rel[1], yaw_end), warm, k_max)
+        sol = solver.solve((rel[0], rel[1], yaw_end), warm, k_max, st)
         if sol is None:
             continue
         pieces = _pieces(intervals, sol, k_max)
         # Prefer the path without empty phases; keep them only if dropping them misses the end.
         for cand in dict.fromkeys((drop_empty_phases(pieces), pieces)):
-            ex, ey, eyaw = _end_in_start_frame(cand)
-            if (
-                math.hypot(ex - rel[0], ey - rel[1]) <= _ACCEPT_POS
-                and abs(eyaw - yaw_end) <= _ACCEPT_YAW
-            ):
-                yield cand
+            snapped = _snap(cand, joins)
+            if snapped is not None and _reaches(snapped, (rel[0], rel[1], yaw_end)):
+                yield snapped
                 break
+
+
+def _reaches(pieces: tuple[PathPiece, ...], goal: tuple[float, float, float]) -> bool:
+    """Whether ``pieces`` end on ``goal`` (start frame, yaw with its winding) within the tolerance."""
+    ex, ey, eyaw = _end_in_start_frame(pieces)
+    return math.hypot(ex - goal[0], ey - goal[1]) <= _ACCEPT_POS and abs(eyaw - goal[2]) <= _ACCEPT_YAW
+
+
+def _snap(pieces: tuple[PathPiece, ...], joins: Joins) -> tuple[PathPiece, ...] | None:
+    """``pieces`` with their boundary curvatures set exactly on the pins, or ``None`` if they miss.
+
+    A pin binds an end of the path that drives in the pin's gear (in the other gear the robot
+    stops there anyway); there the curvature must meet it to :data:`_PIN_TOL` (the solver's
+    tolerance).  The exact value makes the join continuous for the profile, which compares
+    curvatures to 1e-9.
+    """
+    start, end = joins.start, joins.end
+    # Pieces of no length at a pinned end are solver noise; they would carry the snap alone.
+    lo, hi = 0, len(pieces)
+    while start is not None and lo < hi and pieces[lo].length <= _NOISE:
+        lo += 1
+    while end is not None and hi > lo and pieces[hi - 1].length <= _NOISE:
+        hi -= 1
+    out = list(pieces[lo:hi])
+    moving = [i for i, p in enumerate(out) if p.length > 0.0]
+    if not moving:
+        return pieces if start is None and end is None else None
+    for pin, i, at_start in ((start, moving[0], True), (end, moving[-1], False)):
+        if pin is None:
+            continue
+        p = out[i]
+        if p.gear != pin[0]:
+            continue
+        if abs((p.k_start if at_start else p.k_end) - pin[1]) > _PIN_TOL:
+            return None
+        if p.k_start == p.k_end:  # an arc stays an arc
+            out[i] = PathPiece(p.gear, p.length, pin[1], pin[1])
+        elif at_start:
+            out[i] = PathPiece(p.gear, p.length, pin[1], p.k_end)
+        else:
+            out[i] = PathPiece(p.gear, p.length, p.k_start, pin[1])
+    return tuple(out)
 
 
 def drop_empty_phases(pieces: tuple[PathPiece, ...]) -> tuple[PathPiece, ...]:
@@ -450,11 +592,12 @@ def drop_empty_phases(pieces: tuple[PathPiece, ...]) -> tuple[PathPiece, ...]:
 
 
 def fit_continuous(
-    rel: tuple[float, float, float], mode: str, k_max: float, s_max: float
+    rel: tuple[float, float, float], mode: str, k_max: float, s_max: float, joins: Joins = FREE
 ) -> tuple[PathPiece, ...] | None:
     """The shortest continuous-curvature fit over the warm-start candidates, or ``None``.
 
-    ``rel`` is the target in the start frame (ahead m, left m, yaw rad counter-clockwise).
+    ``rel`` is the target in the start frame (ahead m, left m, yaw rad counter-clockwise);
+    ``joins`` pins the curvature where an ``=`` neighbour meets the move (see :class:`Joins`).
     Candidates are tried shortest first; once one fits, only candidates whose Dubins /
     Reeds-Shepp length could still beat it are tried, at most :data:`_MAX_CANDIDATES` of them;
     while none has fitted, up to :data:`_MAX_FAILING` candidates are tried.
@@ -471,7 +614,7 @@ def fit_continuous(
         if attempts >= (_MAX_CANDIDATES if best is not None else _MAX_FAILING):
             break
         n_before = len(tried)
-        pieces = fit_word(rel, word, k_max, s_max, tried)
+        pieces = fit_word(rel, word, k_max, s_max, tried, joins)
         # A word whose structures were all fitted already (a duplicate) does not count.
         attempts += len(tried) > n_before or pieces is not None
         if pieces is not None:
@@ -481,10 +624,11 @@ def fit_continuous(
             # The first success is almost always the best: stop unless it is clearly poor.
             if length <= word.length * _GOOD:
                 break
-    if math.hypot(rel[0], rel[1]) < _SBEND_REACH / k_max and (
+    pinned = joins != FREE
+    if (pinned or math.hypot(rel[0], rel[1]) < _SBEND_REACH / k_max) and (
         best is None or best_len > _SBEND_POOR * lower or _has_inner_stop(best)
     ):
-        best = _prefer_sbend(rel, mode, k_max, s_max, best, best_len)
+        best = _prefer_sbend(rel, mode, k_max, s_max, best, best_len, joins)
     return best
 
 
@@ -501,6 +645,7 @@ def _prefer_sbend(
     s_max: float,
     best: tuple[PathPiece, ...] | None,
     best_len: float,
+    joins: Joins = FREE,
 ) -> tuple[PathPiece, ...] | None:
     """``best`` or a clothoid-only S-bend (:func:`fit_sbend`) if that is better for the robot.
 
@@ -511,7 +656,7 @@ def _prefer_sbend(
     gears: tuple[Gear, ...] = (1, -1) if mode == "smart" else ((1,) if mode == "forward" else (-1,))
     limit = best_len * (_SBEND_STOP_WORTH if best is not None and _has_inner_stop(best) else 1.0)
     for gear in gears:
-        pieces = fit_sbend(rel, gear, k_max, s_max)
+        pieces = fit_sbend(rel, gear, k_max, s_max, joins)
         if pieces is not None:
             length = float(sum(p.length for p in pieces))
             if length < limit:
@@ -520,7 +665,7 @@ def _prefer_sbend(
 
 
 def fit_sbend(
-    rel: tuple[float, float, float], gear: Gear, k_max: float, s_max: float
+    rel: tuple[float, float, float], gear: Gear, k_max: float, s_max: float, joins: Joins = FREE
 ) -> tuple[PathPiece, ...] | None:
     """A short move as one gear phase of clothoids (with arcs where the curvature saturates).
 
@@ -529,10 +674,18 @@ def fit_sbend(
     scale: the fit then finds only a loop, or a stop to change curvature on the spot.  The
     continuous-curvature answer is a gentle wiggle: curvature ramps ``+-sigma_max`` alternating,
     free at the start, through ``ramp, arc, counter-ramp, arc, ramp``.  Both sign patterns
-    are tried from warm starts that spread the distance over the ramps.
+    are tried from warm starts that spread the distance over the ramps.  ``joins`` pins the
+    start and end curvature where its gear is ``gear``.
     """
     dist = math.hypot(rel[0], rel[1])
     intervals = [_Interval(gear, 0, j % 2 == 0) for j in range(5)]
+    pins = _Structure(
+        intervals,
+        [],
+        joins.start if joins.start is not None and joins.start[0] == gear else None,
+        joins.end if joins.end is not None and joins.end[0] == gear else None,
+    )
+    starts = (-0.5 * k_max, 0.0, 0.5 * k_max) if pins.start is None else (pins.start[1],)
     rate = s_max * (1.0 - _MARGIN)
     solver = _solver(intervals)
     found: tuple[PathPiece, ...] | None = None
@@ -540,18 +693,15 @@ def fit_sbend(
     for sign in (1.0, -1.0):
         sig = [sign * rate, 0.0, -sign * rate, 0.0, sign * rate]
         # IPOPT's basin depends mostly on the start curvature: a few spread over the range.
-        for k0 in (-0.5 * k_max, 0.0, 0.5 * k_max):
+        for k0 in starts:
             lengths = [dist / 4.0, 1e-3, dist / 2.0, 1e-3, dist / 4.0]
-            sol = solver.solve((rel[0], rel[1], rel[2]), (lengths, sig, [k0]), k_max)
+            sol = solver.solve((rel[0], rel[1], rel[2]), (lengths, sig, [k0]), k_max, pins)
             if sol is None:
                 continue
-            pieces = _pieces(intervals, sol, k_max)
-            ex, ey, eyaw = _end_in_start_frame(pieces)
+            pieces = _snap(_pieces(intervals, sol, k_max), joins)
+            if pieces is None or not _reaches(pieces, rel):
+                continue
             length = float(sum(p.length for p in pieces))
-            if (
-                math.hypot(ex - rel[0], ey - rel[1]) <= _ACCEPT_POS
-                and abs(eyaw - rel[2]) <= _ACCEPT_YAW
-                and length < found_len
-            ):
+            if length < found_len:
                 found, found_len = pieces, length
     return found

@@ -6,7 +6,9 @@
   (:mod:`ccr.optimize.cc_fit`), warm-started from the shortest Dubins (forward, backward) or
   Reeds-Shepp (smart) path (:mod:`ccr.optimize.steering`).  Curvature stays within
   ``|k| <= k_max`` and changes at most at ``sigma_max`` per metre while the robot moves; it may
-  jump only where the robot stands still (start, end, cusps).
+  jump only where the robot stands still (start, end, cusps).  Where a ``=`` hand-over joins the
+  move to a neighbour (``joins``), the fit starts or ends with the neighbour's curvature, so the
+  robot keeps its speed through the join.
 
 See ``docs/paths.md`` for the formulation, the derivation of ``sigma_max`` and the fallbacks.
 """
@@ -15,15 +17,14 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ccr.defaults import SIGMA_SHARE
 from ccr.diagnostics import Diagnostic, error, warning
-from ccr.ir import ArcSpec, Path, PathPiece, Pose, PoseSpec, RobotType, Segment, StraightSpec, WaitSpec
+from ccr.ir import ArcSpec, Path, PathPiece, PoseSpec, RobotType, Segment, StraightSpec, WaitSpec
 from ccr.optimize.cache import CachedFit, PathCache, fit_key
-from ccr.optimize.steering import Word, relative_target, shortest_word
+from ccr.optimize.cc_fit import FREE, Joins, Pin, fit_continuous
+from ccr.optimize.steering import relative_target, shortest_word
 
-__all__ = ["curvature_limits", "fit_path", "sigma_max"]
+__all__ = ["FREE", "Joins", "curvature_limits", "end_pin", "fit_path", "sigma_max", "start_pin"]
 
 #: End-pose tolerance every emitted path meets (m, degrees).
 END_TOL_POS = 1e-3
@@ -35,6 +36,10 @@ LOOP_EXTRA_DEG = 300.0
 #: Detour warning: longer than this many times the distance, and by more than DETOUR_EXTRA m.
 DETOUR_RATIO = 2.0
 DETOUR_EXTRA = 1.0
+#: A fit that meets its ``=`` neighbours' curvature is used unless it is longer than this many
+#: times the free fit (whose curvature jumps at the join, where the robot then slows down): a
+#: detour or a loop costs more than a slower join.
+PIN_WORTH = 1.5
 
 
 def sigma_max(rtype: RobotType) -> float:
@@ -59,14 +64,15 @@ def curvature_limits(rtype: RobotType) -> tuple[float, float]:
 
 
 def fit_path(
-    segment: Segment, rtype: RobotType, cache: PathCache | None = None
+    segment: Segment, rtype: RobotType, cache: PathCache | None = None, joins: Joins = FREE
 ) -> tuple[Path, list[Diagnostic]]:
     """The path of ``segment`` for a robot of type ``rtype``, with any diagnostics.
 
     Errors (code ``limit``) mark requests the robot cannot drive; the returned path is then the
     requested geometry so later stages can still run.  Warnings (code ``path``) flag moves that
     need a loop or a long detour, and fits that fell back to a simpler path.
-    ``cache`` (optional) reuses earlier fits of the same relative move.
+    ``cache`` (optional) reuses earlier fits of the same relative move.  ``joins`` gives the
+    curvature of the ``=`` neighbours a fitted move should meet (exact moves have their own).
     """
     spec = segment.spec
     start = segment.start_pose
@@ -77,7 +83,7 @@ def fit_path(
     if isinstance(spec, ArcSpec):
         return _arc_path(segment, spec, rtype)
     if isinstance(spec, PoseSpec):
-        return _pose_path(segment, spec, rtype, cache)
+        return _pose_path(segment, spec, rtype, cache, joins)
     raise TypeError(f"fit_path: unknown segment spec {type(spec).__name__}")
 
 
@@ -116,7 +122,7 @@ def _arc_path(
 
 
 def _pose_path(
-    segment: Segment, spec: PoseSpec, rtype: RobotType, cache: PathCache | None
+    segment: Segment, spec: PoseSpec, rtype: RobotType, cache: PathCache | None, joins: Joins
 ) -> tuple[Path, list[Diagnostic]]:
     start = segment.start_pose
     target = spec.target
@@ -126,10 +132,10 @@ def _pose_path(
         # be absurd): the robot stands still (a zero-length piece keeps the Path non-empty).
         return Path(start, (PathPiece(1, 0.0, 0.0, 0.0),)), []
     k_max, s_max = curvature_limits(rtype)
-    key = fit_key(spec.mode, rel, k_max, s_max) if cache is not None else ""
-    fit = cache.load(key) if cache is not None else None
+    key = fit_key(spec.mode, rel, k_max, s_max, (joins.start, joins.end)) if cache is not None else ""
+    fit = cache.load(key, lambda f: _serves(f, segment, k_max)) if cache is not None else None
     if fit is None:
-        fit = _fit_relative(rel, spec.mode, k_max, s_max)
+        fit = _fit_relative(rel, spec.mode, k_max, s_max, joins)
         if cache is not None:
             cache.store(key, fit)
     path = Path(start, fit.pieces)
@@ -141,12 +147,20 @@ def _pose_path(
 
 
 def _fit_relative(
-    rel: tuple[float, float, float], mode: str, k_max: float, s_max: float
+    rel: tuple[float, float, float], mode: str, k_max: float, s_max: float, joins: Joins
 ) -> CachedFit:
-    """Fit a move given in the start frame; never fails (falls back and says so)."""
-    from ccr.optimize import cc_fit  # lazily: CasADi is heavy to import
+    """Fit a move given in the start frame; never fails (falls back and says so).
 
-    result = cc_fit.fit_continuous(rel, mode, k_max, s_max)
+    With ``joins``, the pinned fit is kept unless it is missing or, when it is clearly longer
+    than the optimum, more than :data:`PIN_WORTH` times as long as the free fit.
+    """
+    result = fit_continuous(rel, mode, k_max, s_max, joins)
+    if joins != FREE:
+        optimum = shortest_word(rel, 1.0 / k_max, mode).length
+        if result is None or _length(result) > PIN_WORTH * optimum:
+            free = fit_continuous(rel, mode, k_max, s_max)
+            if result is None or (free is not None and _length(result) > PIN_WORTH * _length(free)):
+                result = free
     if result is not None:
         return CachedFit(result)
     word = shortest_word(rel, 1.0 / k_max, mode)
@@ -158,6 +172,36 @@ def _fit_relative(
             "while the robot moves (it has to slow down at those points)",
         ),
     )
+
+
+def _serves(fit: CachedFit, segment: Segment, k_max: float) -> bool:
+    """Whether a cached fit still takes ``segment`` to its target within the end tolerance and
+    the curvature bound (a cache entry can be damaged or edited on disk)."""
+    if any(max(abs(p.k_start), abs(p.k_end)) > k_max * (1.0 + 1e-9) for p in fit.pieces):
+        return False
+    end, target = Path(segment.start_pose, fit.pieces).end_pose(), segment.end_pose
+    turn = (end.heading - target.heading + 180.0) % 360.0 - 180.0
+    return math.hypot(end.x - target.x, end.y - target.y) <= END_TOL_POS and abs(turn) <= END_TOL_DEG
+
+
+def _length(pieces: tuple[PathPiece, ...]) -> float:
+    return math.fsum(p.length for p in pieces)
+
+
+def start_pin(path: Path) -> Pin | None:
+    """(gear, curvature) where ``path`` starts moving, or ``None`` for a path of no length."""
+    for piece in path.pieces:
+        if piece.length > 0.0:
+            return piece.gear, piece.k_start
+    return None
+
+
+def end_pin(path: Path) -> Pin | None:
+    """(gear, curvature) where ``path`` stops moving, or ``None`` for a path of no length."""
+    for piece in reversed(path.pieces):
+        if piece.length > 0.0:
+            return piece.gear, piece.k_end
+    return None
 
 
 def _shape_warnings(segment: Segment, spec: PoseSpec, path: Path) -> list[Diagnostic]:
@@ -204,20 +248,3 @@ def _abs_turning(piece: PathPiece) -> float:
         return 0.5 * (abs(k0) + abs(k1)) * ln
     # The curvature crosses zero inside the piece: two triangles.
     return 0.5 * (k0 * k0 + k1 * k1) / abs(k1 - k0) * ln
-
-
-def end_error(path: Path, target: Pose) -> tuple[float, float]:
-    """(position error m, heading error degrees folded) of ``path``'s end against ``target``."""
-    smp = path.sample(np.array([path.length]))
-    pos = math.hypot(float(smp.x[0]) - target.x, float(smp.y[0]) - target.y)
-    dh = (float(smp.heading[0]) - target.heading + 180.0) % 360.0 - 180.0
-    return pos, abs(dh)
-
-
-def warm_start(segment: Segment, rtype: RobotType) -> Word:
-    """The shortest Dubins / Reeds-Shepp word of a ``moveTo`` segment (for tests and tools)."""
-    spec = segment.spec
-    if not isinstance(spec, PoseSpec):
-        raise TypeError("warm_start needs a moveTo segment")
-    rel = relative_target(segment.start_pose, spec.target)
-    return shortest_word(rel, rtype.min_turn_radius, spec.mode)

@@ -42,7 +42,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from ccr.defaults import CONTROL_PERIOD, SIGMA_SHARE
 from ccr.diagnostics import Diagnostic, warning
-from ccr.ir import SPEED_STEP, ControlPlan, FloatArray, Path, PathPiece, Profile, RobotType, Segment
+from ccr.ir import SPEED_STEP, ControlPlan, FloatArray, Path, PathPiece, PoseSpec, Profile, RobotType, Segment
 
 #: Clothoid pieces are split into cells no longer than this (m), each with the speed limit of its
 #: worst point, which is at most ``b/2 * sigma * 0.05`` conservative (about 2 % for the EV3's
@@ -990,14 +990,24 @@ def _slow_joint(
     if v_out >= SLOW_JOINT * requested:
         return None
     step = rtype.max_acceleration * CONTROL_PERIOD
+    if isinstance(before.spec, PoseSpec) or isinstance(after.spec, PoseSpec):
+        # A fitted move meets its neighbour's curvature unless that needed a long detour.
+        advice = (
+            "the fitted path could not meet the neighbour's curvature there without a long detour; "
+            "add an intermediate pose, or join moves of closer curvature"
+        )
+    else:
+        advice = (
+            f"to keep the speed, replace the {before.kind} or the {after.kind} by a moveTo to the same "
+            "pose (its path then meets the other's curvature at the joint), or join moves of closer curvature"
+        )
     return warning(
         "limit",
         f"the '=' hand-over from {before.kind} to {after.kind} runs at {v_out:.3f} m/s, "
         f"{100.0 * (1.0 - v_out / requested):.0f} % below the requested {requested:.2f} m/s: the "
         f"curvature jumps from {k0:.2f} to {k1:.2f} 1/m at the joint, and a wheel's speed may step "
         f"by only {step:.3f} m/s there (what the motor follows in {1000 * CONTROL_PERIOD:.0f} ms); "
-        "to keep the speed, reach the circle through a moveTo (it gets a continuous-curvature "
-        "path) or join moves of closer curvature",
+        + advice,
         before.src,
         (before.robot,),
     )

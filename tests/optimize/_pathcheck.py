@@ -7,14 +7,14 @@ import math
 
 import numpy as np
 
-from ccr.ir import Path, Pose, PoseSpec, Segment, SpeedSettings
+from ccr.ir import Path, PathMode, Pose, PoseSpec, Segment, SpeedSettings
 
 SPEED = SpeedSettings(max_speed=0.25, acceleration=0.3, deceleration=0.3)
 
 
-def move_to(start: Pose, target: Pose, mode: str = "forward") -> Segment:
+def move_to(start: Pose, target: Pose, mode: PathMode = "forward") -> Segment:
     kind = "moveToBacking" if mode == "backward" else "moveTo"
-    return Segment("nille", 0, kind, None, start, target, PoseSpec(target, mode), SPEED)  # type: ignore[arg-type]
+    return Segment("nille", 0, kind, None, start, target, PoseSpec(target, mode), SPEED)
 
 
 def end_errors(path: Path, target: Pose) -> tuple[float, float]:

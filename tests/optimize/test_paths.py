@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccr.ir import ArcSpec, Pose, Segment, StraightSpec
+from ccr.defaults import SIGMA_SHARE
+from ccr.ir import ArcSpec, Gear, Path, PathMode, Pose, PoseSpec, Segment, StraightSpec
 from ccr.ir.robot_types import EV3, HUMAN
 from ccr.optimize.cache import PathCache
-from ccr.optimize.paths import curvature_limits, fit_path, sigma_max, warm_start
+from ccr.optimize.paths import curvature_limits, fit_path, sigma_max
+from ccr.optimize.steering import relative_target, shortest_word
 from tests.optimize._pathcheck import SPEED, assert_feasible, end_errors, move_to
 from tests.optimize._stress import stress_moves
 
@@ -48,19 +51,46 @@ def _arc_end(start: Pose, spec: ArcSpec) -> Pose:
     return Pose(x, y, start.heading + turn)
 
 
-def test_sigma_max_derivation_for_ev3() -> None:
-    v = EV3.max_speed
-    expected = EV3.max_acceleration / (EV3.track_width * v * v)
-    assert sigma_max(EV3) == pytest.approx(expected)
-    assert 40.0 < sigma_max(EV3) < 45.0
-    assert pytest.approx(4.0) == K_MAX
+def _optimum(seg: Segment) -> float:
+    """The Dubins / Reeds-Shepp length of a moveTo segment: no feasible path is shorter."""
+    assert isinstance(seg.spec, PoseSpec)
+    rel = relative_target(seg.start_pose, seg.spec.target)
+    return shortest_word(rel, EV3.min_turn_radius, seg.spec.mode).length
+
+
+def _wheel_rim_speeds(path: Path, v: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Both wheels' rim speeds (m/s) while ``path`` is driven at constant speed ``v``, every dt.
+
+    Plain differential-drive kinematics from the sampled poses, no curvature formula: the
+    heading rate comes from differencing the sampled heading.
+    """
+    s = np.arange(0.0, path.length, v * dt)
+    smp = path.sample(s)
+    omega = np.radians(np.diff(np.unwrap(smp.heading, period=360.0))) / dt  # rad/s, clockwise
+    half = EV3.track_width / 2.0
+    return v + omega * half, v - omega * half
+
+
+def test_sigma_max_lets_the_curvature_change_use_its_share_of_the_wheel_acceleration() -> None:
+    # A fitted S-bend swings its curvature at full rate; driven at the type's top speed, the
+    # wheels' speed change from that swing alone is SIGMA_SHARE of the motor's acceleration limit
+    # (measured by differencing the wheels' speeds over the sampled path, not by the formula).
+    seg = move_to(Pose(0.0, 1.0, 0.0), Pose(0.6, 3.0, 0.0), "forward")
+    path, _ = fit_path(seg, EV3)
+    assert any(p.k_start != p.k_end for p in path.pieces)  # it has clothoids
+    dt = 1e-4
+    left, right = _wheel_rim_speeds(path, EV3.max_speed, dt)
+    worst = max(np.max(np.abs(np.diff(left))), np.max(np.abs(np.diff(right)))) / dt
+    assert worst == pytest.approx(SIGMA_SHARE * EV3.max_acceleration, rel=0.02)
+    # The derived bound itself: a full swing between the curvature bounds at the EV3's rate.
+    assert 2.0 * K_MAX / sigma_max(EV3) == pytest.approx(0.188, abs=0.001)
 
 
 @pytest.mark.parametrize("gear", [1, -1])
-def test_straight_is_one_exact_line(gear: int) -> None:
+def test_straight_is_one_exact_line(gear: Gear) -> None:
     start = Pose(1.0, 2.0, 30.0)
     end = _straight_end(start, gear, 2.0)
-    seg = Segment("n", 0, "move", None, start, end, StraightSpec(2.0, gear), SPEED)  # type: ignore[arg-type]
+    seg = Segment("n", 0, "move", None, start, end, StraightSpec(2.0, gear), SPEED)
     path, diags = fit_path(seg, EV3)
     assert diags == [] and len(path.pieces) == 1 and path.length == pytest.approx(2.0)
     pos, dh = end_errors(path, end)
@@ -71,9 +101,9 @@ def test_straight_is_one_exact_line(gear: int) -> None:
     ("side", "gear", "angle"),
     [("right", 1, 90.0), ("left", 1, 90.0), ("right", -1, 200.0), ("left", -1, 45.0), ("right", 1, 36000.0)],
 )
-def test_arc_is_one_exact_piece(side: str, gear: int, angle: float) -> None:
+def test_arc_is_one_exact_piece(side: Literal["left", "right"], gear: Gear, angle: float) -> None:
     start = Pose(-1.0, 2.5, 10.0)
-    spec = ArcSpec(1.0, angle, side, gear)  # type: ignore[arg-type]
+    spec = ArcSpec(1.0, angle, side, gear)
     end = _arc_end(start, spec)
     seg = Segment("n", 0, "circleRight", None, start, end, spec, SPEED)
     path, diags = fit_path(seg, EV3)
@@ -95,7 +125,7 @@ def test_arc_tighter_than_the_type_is_a_limit_error() -> None:
 
 
 @pytest.mark.parametrize("mode", ["forward", "backward", "smart"])
-def test_coincident_poses_stand_still(mode: str) -> None:
+def test_coincident_poses_stand_still(mode: PathMode) -> None:
     p = Pose(1.0, 1.0, 45.0)
     for target in (p, Pose(1.0, 1.0, 405.0), Pose(1.0 + 1e-12, 1.0, 45.0)):
         path, diags = fit_path(move_to(p, target, mode), EV3)
@@ -104,7 +134,7 @@ def test_coincident_poses_stand_still(mode: str) -> None:
 
 
 @pytest.mark.parametrize(("mode", "gear"), [("forward", 1), ("backward", -1), ("smart", 1), ("smart", -1)])
-def test_pure_straight(mode: str, gear: int) -> None:
+def test_pure_straight(mode: PathMode, gear: int) -> None:
     start = Pose(0.0, 1.0, 90.0)
     target = _straight_end(start, gear, 3.0)
     if mode != "smart" and (mode == "forward") != (gear == 1):
@@ -115,7 +145,7 @@ def test_pure_straight(mode: str, gear: int) -> None:
 
 
 @pytest.mark.parametrize("mode", ["forward", "backward"])
-def test_pure_u_turn_is_a_half_circle(mode: str) -> None:
+def test_pure_u_turn_is_a_half_circle(mode: PathMode) -> None:
     # Heading east, the centre on the right (south) for forward, 2r across, facing west.
     start = Pose(0.0, 2.0, 90.0)
     target = Pose(0.0, 2.0 - 2 * R, 270.0)
@@ -152,17 +182,16 @@ def test_loop_warning_with_advice() -> None:
     assert smart == []
 
 
-def test_warm_start_is_the_shortest_word() -> None:
+def test_fit_is_not_shorter_than_the_reeds_shepp_optimum() -> None:
     seg = move_to(Pose(0.0, 1.0, 0.0), Pose(2.0, 3.0, 180.0), "smart")
-    word = warm_start(seg, EV3)
     path, _ = fit_path(seg, EV3)
-    assert path.length >= word.length - 1e-9
+    assert path.length >= _optimum(seg) - 1e-9
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(poses, poses, modes)
 def test_fitted_paths_are_feasible_exact_and_not_shorter_than_optimal(
-    start: Pose, target: Pose, mode: str
+    start: Pose, target: Pose, mode: PathMode
 ) -> None:
     seg = move_to(start, target, mode)
     path, diags = fit_path(seg, EV3)
@@ -171,7 +200,7 @@ def test_fitted_paths_are_feasible_exact_and_not_shorter_than_optimal(
     assert pos <= 1e-3 and dh <= 0.1
     assert not any("failed" in d.message for d in diags)  # no fallback path
     assert_feasible(path, K_MAX, S_MAX)
-    optimum = warm_start(seg, EV3).length
+    optimum = _optimum(seg)
     # The fit meets the target to within its end tolerance, so for moves of a few micrometres it
     # solves a slightly easier problem and may come out shorter than the exact optimum (seen: a
     # 10 um move with 0.004 deg of turn). Compare only where the tolerance cannot matter.
@@ -213,7 +242,7 @@ def test_cache_survives_garbage(tmp_path: object) -> None:
     assert np.isfinite(path.length)
 
 
-def _check_stress(full: bool, mode: str) -> None:
+def _check_stress(full: bool, mode: PathMode) -> None:
     """Every stress move fits without fallback: feasible, curvature continuous, exact end."""
     failures = []
     for category, start, target in stress_moves(full):
@@ -234,13 +263,13 @@ def _check_stress(full: bool, mode: str) -> None:
 
 
 @pytest.mark.parametrize("mode", ["forward", "backward", "smart"])
-def test_stress_moves_fit_without_fallback(mode: str) -> None:
+def test_stress_moves_fit_without_fallback(mode: PathMode) -> None:
     _check_stress(False, mode)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["forward", "backward", "smart"])
-def test_full_stress_set_fits_without_fallback(mode: str) -> None:
+def test_full_stress_set_fits_without_fallback(mode: PathMode) -> None:
     _check_stress(True, mode)
 
 
