@@ -86,13 +86,83 @@ def _circle_end(p: _Pose, radius: float, angle: float, side: str, gear: int) -> 
     return _Pose(cx - sign * radius * ex, cy - sign * radius * ey, h1), (cx, cy)
 
 
+@dataclass
+class _Generator:
+    """The generator's state: its random stream and each robot's cell centre and exact pose."""
+
+    rng: random.Random
+    centres: list[tuple[float, float]]
+    poses: list[_Pose]
+
+    def _inside(self, i: int, x: float, y: float, margin: float = 0.0) -> bool:
+        cx, cy = self.centres[i]
+        return abs(x - cx) <= REACH - margin and abs(y - cy) <= REACH - margin
+
+    def _straight(self, i: int) -> str | None:
+        p = self.poses[i]
+        d = round(self.rng.uniform(0.1, 0.6), 2)
+        gear = 1 if self.rng.random() < 0.6 else -1
+        ax, ay = _ahead(p.h)
+        x, y = p.x + gear * d * ax, p.y + gear * d * ay
+        if not self._inside(i, x, y):
+            return None
+        self.poses[i] = _Pose(x, y, p.h)
+        return f"{'move' if gear == 1 else 'moveBacking'}(r{i}, {d:g})"
+
+    def _circle(self, i: int) -> str | None:
+        rng = self.rng
+        radius = round(rng.uniform(0.25, 0.4), 2)
+        angle = rng.choice((90, 180, 270, 360))
+        side = rng.choice(("right", "left"))
+        gear = 1 if rng.random() < 0.75 else -1
+        end, (ox, oy) = _circle_end(self.poses[i], radius, angle, side, gear)
+        if not (self._inside(i, ox, oy, radius) and self._inside(i, end.x, end.y)):
+            return None
+        self.poses[i] = end
+        name = "circle" + side.capitalize() + ("Backing" if gear == -1 else "")
+        control = rng.choice(("", "", ', "+_-"', ', "="'))
+        return f"{name}(r{i}, {radius:g}, {angle}{control})"
+
+    def _move_to(self, i: int) -> str | None:
+        # A target in the inner part of the cell: the fitted path may swing out by about
+        # two turning radii, which REACH leaves room for.
+        # Rounded as written into the script, so the tracked pose is the script's pose.
+        rng, p = self.rng, self.poses[i]
+        cx, cy = self.centres[i]
+        x = round(cx + rng.uniform(-0.3, 0.3), 4)
+        y = round(cy + rng.uniform(-0.3, 0.3), 4)
+        h = rng.choice((0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0))
+        if math.hypot(x - p.x, y - p.y) < 0.3:
+            return None
+        kind = rng.choice(("moveTo", "moveTo", "moveToBacking"))
+        extra = rng.choice(("", "", ", smart", ', "++__--"')) if kind == "moveTo" else ""
+        self.poses[i] = _Pose(x, y, h)
+        return f"{kind}(r{i}, {x:.4f}, {y:.4f}, {h:g}{extra})"
+
+    def next_instruction(self, i: int) -> str:
+        """Robot ``i``'s next instruction; it keeps the robot inside its cell."""
+        for _ in range(50):
+            roll = self.rng.random()
+            if roll < 0.25:
+                line = self._straight(i)
+            elif roll < 0.55:
+                line = self._circle(i)
+            elif roll < 0.7:
+                line = f"wait(r{i}, {round(self.rng.uniform(0.2, 2.0), 1):g})"
+            else:
+                line = self._move_to(i)
+            if line is not None:
+                return line
+        return f"wait(r{i}, 0.5)"
+
+
 def generate_show(robots: int, instructions: int, seed: int) -> tuple[str, list[tuple[float, float, float]]]:
     """The text of a deterministic CCRScript show and each robot's final pose (x, y, heading).
 
     The same arguments give the same text.  The generator tracks every pose exactly as lowering
     does, which is how it keeps each robot inside its cell.
     """
-    rng = random.Random(seed)
+    gen = _Generator(random.Random(seed), [], [])
     cols = math.ceil(robots / 2) if robots > 1 else 1
     rows = 1 if robots == 1 else 2
     cell_w, cell_d = STAGE_WIDTH / cols, STAGE_DEPTH / rows
@@ -103,72 +173,22 @@ def generate_show(robots: int, instructions: int, seed: int) -> tuple[str, list[
         f"scene(width={STAGE_WIDTH:g}, depth={STAGE_DEPTH:g})",
         "",
     ]
-    centres: list[tuple[float, float]] = []
-    poses: list[_Pose] = []
     for i in range(robots):
         cx = round(-STAGE_WIDTH / 2 + cell_w * (i % cols + 0.5), 4)
         cy = round(cell_d * (i // cols + 0.5), 4)
-        heading = rng.choice((0.0, 90.0, 180.0, 270.0))
-        centres.append((cx, cy))
-        poses.append(_Pose(cx, cy, heading))
+        heading = gen.rng.choice((0.0, 90.0, 180.0, 270.0))
+        gen.centres.append((cx, cy))
+        gen.poses.append(_Pose(cx, cy, heading))
         lines.append(f'r{i} = robot("R{i}", color({40 + 25 * i % 200}, {200 - 20 * i % 180}, {120 + 15 * i % 120}))')
         lines.append(f"initialPose(r{i}, {cx:.4f}, {cy:.4f}, {heading:g})")
     lines.append("")
-
-    def inside(cx: float, cy: float, x: float, y: float, margin: float = 0.0) -> bool:
-        return abs(x - cx) <= REACH - margin and abs(y - cy) <= REACH - margin
-
-    def next_instruction(i: int) -> str:
-        cx, cy = centres[i]
-        p = poses[i]
-        for _ in range(50):
-            roll = rng.random()
-            if roll < 0.25:
-                d = round(rng.uniform(0.1, 0.6), 2)
-                gear = 1 if rng.random() < 0.6 else -1
-                ax, ay = _ahead(p.h)
-                x, y = p.x + gear * d * ax, p.y + gear * d * ay
-                if inside(cx, cy, x, y):
-                    poses[i] = _Pose(x, y, p.h)
-                    return f"{'move' if gear == 1 else 'moveBacking'}(r{i}, {d:g})"
-            elif roll < 0.55:
-                radius = round(rng.uniform(0.25, 0.4), 2)
-                angle = rng.choice((90, 180, 270, 360))
-                side = rng.choice(("right", "left"))
-                gear = 1 if rng.random() < 0.75 else -1
-                end, (ox, oy) = _circle_end(p, radius, angle, side, gear)
-                if inside(cx, cy, ox, oy, radius) and inside(cx, cy, end.x, end.y):
-                    poses[i] = end
-                    name = "circle" + side.capitalize() + ("Backing" if gear == -1 else "")
-                    control = rng.choice(("", "", ', "+_-"', ', "="'))
-                    return f"{name}(r{i}, {radius:g}, {angle}{control})"
-            elif roll < 0.7:
-                poses[i] = p
-                return f"wait(r{i}, {round(rng.uniform(0.2, 2.0), 1):g})"
-            else:
-                # A target in the inner part of the cell: the fitted path may swing out by about
-                # two turning radii, which REACH leaves room for.
-                # Rounded as written into the script, so the tracked pose is the script's pose.
-                x = round(cx + rng.uniform(-0.3, 0.3), 4)
-                y = round(cy + rng.uniform(-0.3, 0.3), 4)
-                h = rng.choice((0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0))
-                if math.hypot(x - p.x, y - p.y) < 0.3:
-                    continue
-                kind = rng.choice(("moveTo", "moveTo", "moveToBacking"))
-                extra = rng.choice(("", "", ", smart", ', "++__--"')) if kind == "moveTo" else ""
-                poses[i] = _Pose(x, y, h)
-                return f"{kind}(r{i}, {x:.4f}, {y:.4f}, {h:g}{extra})"
-        poses[i] = p
-        return f"wait(r{i}, 0.5)"
-
     for block_start in range(0, instructions, SYNC_EVERY):
         block = min(SYNC_EVERY, instructions - block_start)
         # Interleave the robots' instructions as a director would write parallel action.
         for _ in range(block):
-            for i in range(robots):
-                lines.append(next_instruction(i))
+            lines.extend(gen.next_instruction(i) for i in range(robots))
         lines.append("synchronize()")
-    return "\n".join(lines) + "\n", [(p.x, p.y, p.h) for p in poses]
+    return "\n".join(lines) + "\n", [(p.x, p.y, p.h) for p in gen.poses]
 
 
 # --- measuring -----------------------------------------------------------------------------

@@ -8,7 +8,10 @@ continuous except at stops, end pose within 1 mm / 0.1 deg), fallbacks, fit time
 speed-up of a cache hit.  Then the structured stress set of ``tests/optimize/_stress.py``
 (axis-aligned moves, straights, lateral offsets, tiny moves, U-turns, targets just behind,
 turns on the spot): feasibility, fallbacks and fit time per mode.  ``--no-stress`` skips it,
-``--stress-only`` runs only it.
+``--stress-only`` runs only it.  Last, ``=`` joins (``--joins N`` of the random pairs, 0 skips):
+each move fitted again with random neighbour curvatures pinned at its start, end or both (0,
++-1/m, +-k_max or uniform), as a ``moveTo`` between two ``=`` neighbours is: how often the pins
+are met, the length against the free fit of the same move, and the time against it.
 """
 
 from __future__ import annotations
@@ -20,28 +23,31 @@ import sys
 import tempfile
 import time
 from pathlib import Path as FsPath
+from typing import Any
 
 import numpy as np
 
-from ccr.ir import Pose, PoseSpec, Segment, SpeedSettings
+from ccr.ir import Gear, Path, PathMode, Pose, PoseSpec, Segment, SpeedSettings
 from ccr.ir.robot_types import EV3
 from ccr.optimize.cache import PathCache
-from ccr.optimize.paths import curvature_limits, fit_path
+from ccr.optimize.cc_fit import Pin
+from ccr.optimize.paths import Joins, curvature_limits, end_pin, fit_path, start_pin
 
 sys.path.insert(0, str(FsPath(__file__).resolve().parent.parent))  # the stress set lives in tests/
 from tests.optimize._stress import stress_moves
 
 
-def _ompl_length(space: object, a: Pose, b: Pose, flip: bool) -> float:
-    s1, s2 = space.allocState(), space.allocState()  # type: ignore[attr-defined]
+def _ompl_length(space: Any, a: Pose, b: Pose, flip: bool) -> float:
+    """OMPL's optimum between two poses (``space`` is an OMPL state space: untyped bindings)."""
+    s1, s2 = space.allocState(), space.allocState()
     extra = math.pi if flip else 0.0
     for st, p in ((s1, a), (s2, b)):
         st.setXY(p.x, p.y)
         st.setYaw(math.radians(90.0 - p.heading) + extra)  # compass -> math yaw
-    return float(space.distance(s1, s2))  # type: ignore[attr-defined]
+    return float(space.distance(s1, s2))
 
 
-def _feasible(path, target: Pose, k_max: float, s_max: float) -> bool:  # type: ignore[no-untyped-def]
+def _feasible(path: Path, target: Pose, k_max: float, s_max: float) -> bool:
     n = max(2, int(path.length / 1e-3) + 1)
     s = np.linspace(0.0, path.length, n)
     smp = path.sample(s)
@@ -65,6 +71,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-stress", action="store_true", help="skip the structured stress set")
     ap.add_argument("--stress-only", action="store_true", help="run only the stress set")
+    ap.add_argument("--joins", type=int, default=300, help="random pairs refitted with pinned ends")
     args = ap.parse_args()
     from ompl import base as ob
 
@@ -111,6 +118,54 @@ def main() -> None:
                   f"{1e3 * np.median(hits):.2f} |")
     if not args.no_stress:
         _stress(speed, k_max, s_max)
+    if args.joins > 0 and not args.stress_only:
+        _joins(pairs[: args.joins], speed, k_max, s_max, random.Random(args.seed))
+
+
+def _joins(
+    pairs: list[tuple[Pose, Pose]], speed: SpeedSettings, k_max: float, s_max: float, rng: random.Random
+) -> None:
+    """Fits with pinned boundary curvature against the free fit of the same move."""
+    print(f"\n'=' joins: {len(pairs)} random pairs per mode, pinned at the start, the end or both\n")
+    print("| mode | pins met | feasible | length / free: median | p95 | max | time / free: median | p95 |")
+    print("|---|---|---|---|---|---|---|---|")
+    modes: tuple[PathMode, ...] = ("forward", "backward", "smart")
+    for mode in modes:
+        met = feas = 0
+        ratios, slow = [], []
+        for a, b in pairs:
+            seg = Segment("w", 0, "moveTo", None, a, b, PoseSpec(b, mode), speed)
+            gear: Gear = -1 if mode == "backward" or (mode == "smart" and rng.random() < 0.5) else 1
+            where = rng.choice(("start", "end", "both"))
+            joins = Joins(
+                _random_pin(rng, gear, k_max) if where != "end" else None,
+                _random_pin(rng, gear, k_max) if where != "start" else None,
+            )
+            t0 = time.perf_counter()
+            free, _ = fit_path(seg, EV3)
+            t1 = time.perf_counter()
+            path, _ = fit_path(seg, EV3, None, joins)
+            t2 = time.perf_counter()
+            met += _meets(path, joins)
+            feas += _feasible(path, b, k_max, s_max)
+            ratios.append(path.length / free.length if free.length > 0 else 1.0)
+            slow.append((t2 - t1) / max(t1 - t0, 1e-9))
+        r, q = np.array(ratios), np.array(slow)
+        print(f"| {mode} | {100 * met / len(pairs):.1f} % | {100 * feas / len(pairs):.1f} % | "
+              f"{np.median(r):.4f} | {np.percentile(r, 95):.3f} | {r.max():.3f} | "
+              f"{np.median(q):.1f} | {np.percentile(q, 95):.1f} |")
+
+
+def _random_pin(rng: random.Random, gear: Gear, k_max: float) -> Pin:
+    return gear, rng.choice((0.0, 1.0, -1.0, k_max, -k_max, rng.uniform(-k_max, k_max)))
+
+
+def _meets(path: Path, joins: Joins) -> bool:
+    """Whether every pin that binds (the path's end drives in its gear) is met exactly."""
+    for pin, here in ((joins.start, start_pin(path)), (joins.end, end_pin(path))):
+        if pin is not None and here is not None and here[0] == pin[0] and here != pin:
+            return False
+    return True
 
 
 def _stress(speed: SpeedSettings, k_max: float, s_max: float) -> None:
