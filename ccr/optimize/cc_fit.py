@@ -26,6 +26,12 @@ checked against the exact end pose with :meth:`Path.sample` by the caller.
 
 One NLP (``nlpsol`` with ``expand=True``) is built per interval pattern and reused: the bounds
 and the target are call-time data, so types and moves with the same pattern share the solver.
+
+**Pinned ends** (:class:`Joins`): where a ``=`` hand-over joins the move to a neighbour, the
+curvature there is not free but the neighbour's.  The pin becomes a zero-length marker part at
+that end of the word (held at length 0), so the usual transition joins it to the word; the first
+phase's start curvature is fixed by its bounds and the end curvature by an equality constraint,
+all call-time data again.  The emitted boundary curvature is snapped exactly onto the pin.
 """
 
 from __future__ import annotations

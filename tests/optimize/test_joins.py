@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
@@ -116,8 +117,8 @@ def test_pinned_fits_meet_their_pins_and_stay_feasible(
 ) -> None:
     joins = Joins(None if k_start is None else (1, k_start), None if k_end is None else (1, k_end))
     pieces = fit_continuous((ahead, left, yaw), "forward", K_MAX, S_MAX, joins)
-    if pieces is None:  # the caller then uses the free fit; it must not be the common case
-        return
+    # fit_path would fall back to the free fit, but on a stage-sized move a pinned one exists.
+    assert pieces is not None
     start = Pose(0.0, 0.0, 90.0)  # the start frame: facing +x
     path = Path(start, pieces)
     assert_feasible(path, K_MAX, S_MAX)
@@ -140,8 +141,8 @@ def test_pinned_fits_are_found_for_the_chains_moves() -> None:
         assert fit_continuous(rel, "forward", K_MAX, S_MAX, joins) is not None
 
 
-def test_pins_are_part_of_the_cache_key(tmp_path: object) -> None:
-    cache = PathCache(str(tmp_path))
+def test_pins_are_part_of_the_cache_key(tmp_path: FsPath) -> None:
+    cache = PathCache(tmp_path)
     seg = move_to(Pose(0.0, 1.0, 0.0), Pose(0.0, 3.0, 0.0))
     free, _ = fit_path(seg, EV3, cache)
     pinned, _ = fit_path(seg, EV3, cache, Joins(None, (1, 1.0)))

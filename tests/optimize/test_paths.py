@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path as FsPath
 from typing import Literal
 
 import numpy as np
@@ -208,8 +209,8 @@ def test_fitted_paths_are_feasible_exact_and_not_shorter_than_optimal(
         assert path.length >= optimum - 1e-6
 
 
-def test_cache_hits_share_rigid_motions(tmp_path: object) -> None:
-    cache = PathCache(str(tmp_path))
+def test_cache_hits_share_rigid_motions(tmp_path: FsPath) -> None:
+    cache = PathCache(tmp_path)
     a = move_to(Pose(0.0, 1.0, 0.0), Pose(1.0, 2.0, 90.0), "smart")
     p1, _ = fit_path(a, EV3, cache)
     assert (cache.hits, cache.misses) == (0, 1)
@@ -222,7 +223,7 @@ def test_cache_hits_share_rigid_motions(tmp_path: object) -> None:
     pos, dh = end_errors(p3, Pose(3.0, 2.0, 180.0))
     assert pos < 1e-3 and dh < 0.1
     # A fresh cache object on the same directory reads the entries from disk.
-    again = PathCache(str(tmp_path))
+    again = PathCache(tmp_path)
     p4, _ = fit_path(a, EV3, again)
     assert again.hits == 1 and p4.pieces == p1.pieces
     # Another mode or type is another entry.
@@ -231,15 +232,15 @@ def test_cache_hits_share_rigid_motions(tmp_path: object) -> None:
     assert again.misses == 2
 
 
-def test_cache_survives_garbage(tmp_path: object) -> None:
-    cache = PathCache(str(tmp_path))
+def test_cache_survives_garbage(tmp_path: FsPath) -> None:
+    cache = PathCache(tmp_path)
     seg = move_to(Pose(0.0, 1.0, 0.0), Pose(1.0, 2.0, 90.0), "forward")
-    fit_path(seg, EV3, cache)
-    for f in __import__("pathlib").Path(str(tmp_path)).rglob("*.json"):
+    first, _ = fit_path(seg, EV3, cache)
+    for f in tmp_path.rglob("*.json"):
         f.write_text("{not json")
     path, _ = fit_path(seg, EV3, cache)
-    assert cache.misses == 2
-    assert np.isfinite(path.length)
+    assert (cache.misses, cache.dropped) == (2, 1)
+    assert path.pieces == first.pieces
 
 
 def _check_stress(full: bool, mode: PathMode) -> None:

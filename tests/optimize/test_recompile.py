@@ -55,7 +55,7 @@ def _entries(directory: Path) -> list[Path]:
         pytest.param(lambda p: [[g, ln, float("inf"), k1] for g, ln, _, k1 in p], id="inf-curvature"),
         pytest.param(lambda p: [[2, ln, k0, k1] for _, ln, k0, k1 in p], id="bad-gear"),
         pytest.param(lambda p: [[g, 2.0 * ln, k0, k1] for g, ln, k0, k1 in p], id="misses-target"),
-        pytest.param(lambda p: [], id="no-pieces"),
+        pytest.param(lambda _: [], id="no-pieces"),
     ],
 )
 def test_a_bad_cache_entry_is_dropped_and_refitted(tmp_path: Path, damage: Callable[[list[Any]], list[Any]]) -> None:
