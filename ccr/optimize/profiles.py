@@ -960,7 +960,10 @@ def _handover_speed(before: Segment, path_before: Path, after: Segment, path_aft
     nxt = _phases(path_after, rtype)[0]
     # A shapeless next move holds at most its own maxSpeed; a shaped one may carry any level.
     cruise = after.speed.max_speed if after.control.shapeless else math.inf
-    cap = min(cap, cruise, nxt.top)
+    # Likewise the move before: a shapeless one never drives above its maxSpeed to hand over
+    # (a curvature jump at the joint used to hide this; a matched join has no such cap).
+    arrive = before.speed.max_speed if before.control.shapeless else math.inf
+    cap = min(cap, cruise, arrive, nxt.top)
     # The next move must still be able to stop within its first phase at its own deceleration.
     decel = min(after.speed.deceleration, nxt.accel)
     stop = float(_reachable_speed(0.0, np.array([0.5 * nxt.length]), decel, rtype.max_jerk)[0])
