@@ -60,6 +60,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    from ccr.targets.ev3 import command as ev3_command
+
+    ev3_command.add_parser(sub)
+    from ccr.targets.sim import command as sim_command
+
+    sim_command.add_parser(sub)
     return parser
 
 
@@ -167,6 +173,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "compile":
             return _compile(args)
+        if hasattr(args, "run"):
+            return int(args.run(args))
     except KeyboardInterrupt:
         print("ccr: interrupted", file=sys.stderr)
         return 130

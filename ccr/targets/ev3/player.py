@@ -1,0 +1,852 @@
+#!/usr/bin/env python3
+"""CCR's on-robot player: plays one robot's table (``ccr-ev3-table`` version 1) on an EV3.
+
+Shipped as one file (``ccr_player.py``) next to the tables that ``ccr ev3 export`` writes.  Runs on
+ev3dev-stretch: Python 3.5, the standard library and python-ev3dev2 only (no f-strings, no
+variable annotations; types are in comments).  The same ``Controller`` class runs inside CCR's
+simulator, so the simulator measures this code and not a copy.
+
+    python3 ccr_player.py TABLE [--sysfs ROOT] [--log FILE] [--fixes PORT]
+
+Each 20 ms period (timed with ``time.monotonic()``) the player reads both encoders (and the gyro
+where fitted), updates its pose estimate, advances a reference clock and sends wheel speeds
+through the motors' own speed regulation (``speed_sp`` + ``run-forever``).  The control law, the
+reference clock and the pose filter are described in docs/ev3-player.md.  The motors are stopped
+whenever the player ends: at the end of the show, on an error, on Ctrl-C and on SIGTERM.
+"""
+
+import argparse
+import json
+import math
+import signal
+import socket
+import sys
+import time
+from typing import Any, Callable, Dict, List, Optional, Tuple  # noqa: F401 -- used in type comments
+
+TABLE_FORMAT = "ccr-ev3-table"
+TABLE_VERSION = 1
+
+#: Controller defaults; a table's ``controller`` object may override any of them.
+DEFAULT_GAINS = {
+    # Tracking law (Kanayama form): v = v_r cos(e_th) + k_x e_x,
+    # omega = omega_r + v_r k_y e_y + max(|v_r|, v_floor) k_theta sin(e_th).
+    "k_x": 4.0,  # 1/s
+    "k_y": 120.0,  # 1/m^2
+    "k_theta": 14.0,  # 1/m
+    "v_floor": 0.05,  # m/s: keeps heading correction alive while a move starts or stops
+    # Feed-forward is read this far ahead of the reference: the motors' lag plus actuation latency.
+    "lead": 0.06,  # s
+    # Reference clock: full speed while the robot is less than slow_from behind, stopped at
+    # slow_from + slow_span; the clock's rate changes by at most 1 / rate_time per second.
+    "slow_from": 0.004,  # m
+    "slow_span": 0.02,  # m
+    "rate_time": 0.25,  # s
+    # Settle phase at stops, barriers and the end.
+    "settle_position": 0.004,  # m: target; a stop is accepted within tolerance_position
+    "settle_heading": 0.4,  # deg
+    "tolerance_position": 0.01,  # m
+    "tolerance_heading": 1.0,  # deg
+    "settle_stop_timeout": 1.5,  # s at an ordinary stop
+    "settle_hold_timeout": 4.0,  # s before a barrier and at the end
+    "settle_k_x": 5.0,  # 1/s
+    "settle_k_theta": 5.0,  # 1/s
+    "settle_k_y": 60.0,  # 1/m^2 (times v)
+    "settle_speed": 0.06,  # m/s
+    "settle_turn": 30.0,  # deg/s
+    "still_speed": 8.0,  # deg/s of wheel rotation: below it a wheel counts as stopped
+    "settle_still_time": 0.08,  # s within tolerance and still before a stop counts as settled
+    # Wheel gain estimate: measured / commanded wheel travel over this averaging time, within
+    # [1 - gain_range, 1 + gain_range]; commands are divided by it.
+    "gain_time": 1.5,  # s
+    "gain_range": 0.25,
+    "gain_min_travel": 20.0,  # deg of commanded travel in the window before the estimate counts
+    # Pose filter.
+    "slip_sigma": 0.03,  # relative std of each wheel's travel (slip, tyre wear)
+    "gyro_weight": 0.98,  # share of the heading increment taken from the gyro
+    "gyro_bias_time": 2.0,  # s: averaging time of the gyro bias at standstill
+    "fix_sigma_position": 0.01,  # m
+    "fix_sigma_heading": 1.0,  # deg
+    "fix_history": 2.0,  # s of pose history kept to place late fixes
+}
+
+STOP = "stop"
+BARRIER = "barrier"
+END = "end"
+
+
+class PlayerError(Exception):
+    """A problem the technician must fix; its message is one sentence."""
+
+
+# --- angles -----------------------------------------------------------------------------------
+
+
+def compass_to_math(heading_deg):
+    # type: (float) -> float
+    """Compass degrees (north = +y = 0, clockwise) to mathematical radians (+x = 0, anticlockwise)."""
+    return math.radians(90.0 - heading_deg)
+
+
+def math_to_compass(theta):
+    # type: (float) -> float
+    """Mathematical radians back to compass degrees in [0, 360)."""
+    return (90.0 - math.degrees(theta)) % 360.0
+
+
+def wrap(angle):
+    # type: (float) -> float
+    """An angle in radians folded into [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# --- the table --------------------------------------------------------------------------------
+
+
+class Table(object):
+    """One robot's part of the show, checked and unpacked from a ``ccr-ev3-table`` document."""
+
+    def __init__(self, doc, where="table"):
+        # type: (object, str) -> None
+        if not isinstance(doc, dict):
+            raise PlayerError("%s is not a CCR table (expected a JSON object)." % where)
+        if doc.get("format") != TABLE_FORMAT:
+            raise PlayerError("%s is not a CCR table (format %r, expected %r)." % (
+                where, doc.get("format"), TABLE_FORMAT))
+        if doc.get("version") != TABLE_VERSION:
+            raise PlayerError("%s has table version %r but this player reads version %d; export it again "
+                              "with the CCR that made this player." % (where, doc.get("version"), TABLE_VERSION))
+        try:
+            self.robot = str(doc["robot"])
+            self.dt = float(doc["dt"])
+            rtype = doc["type"]
+            cal = doc["calibration"]
+            hw = doc["hardware"]
+            self.type_name = str(rtype["name"])
+            self.max_wheel_speed = float(rtype["max_wheel_speed"])
+            self.max_wheel_acceleration = float(rtype["max_wheel_acceleration"])
+            self.wheel_diameter_left = float(cal["wheel_diameter_left"])
+            self.wheel_diameter_right = float(cal["wheel_diameter_right"])
+            self.track_width = float(cal["track_width"])
+            self.left_port = str(hw.get("left_port", "B"))
+            self.right_port = str(hw.get("right_port", "C"))
+            self.left_polarity = str(hw.get("left_polarity", "normal"))
+            self.right_polarity = str(hw.get("right_polarity", "normal"))
+            gyro = hw.get("gyro_port")
+            self.gyro_port = None if gyro is None else str(gyro)
+            pose = doc["initial_pose"]
+            self.initial_pose = (float(pose["x"]), float(pose["y"]), float(pose["heading"]))
+            smp = doc["samples"]
+            self.x = [float(v) for v in smp["x"]]
+            self.y = [float(v) for v in smp["y"]]
+            self.heading = [float(v) for v in smp["heading"]]
+            self.v = [float(v) for v in smp["v"]]
+            self.omega = [float(v) for v in smp["omega"]]
+            self.holds = []  # type: list
+            for seg in doc["segments"]:
+                if seg["stops"]:
+                    self.holds.append(Hold(float(seg["t_end"]), STOP, int(seg["index"]), None, 0.0))
+            for bar in doc["barriers"]:
+                self.holds.append(Hold(float(bar["t_arrive"]), BARRIER, None, int(bar["index"]),
+                                       float(bar["t_release"])))
+            self.duration = float(doc["duration"])
+            self.segments = [(int(s["index"]), float(s["t_start"]), float(s["t_end"])) for s in doc["segments"]]
+            gains = dict(DEFAULT_GAINS)
+            for key, value in doc.get("controller", {}).items():
+                if key not in DEFAULT_GAINS:
+                    raise PlayerError("%s sets an unknown controller gain %r." % (where, key))
+                gains[key] = float(value)
+            self.gains = gains
+        except PlayerError:
+            raise
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise PlayerError("%s is damaged or incomplete (%s: %s); export it again." % (
+                where, type(exc).__name__, exc))
+        n = len(self.x)
+        if n == 0 or not all(len(a) == n for a in (self.y, self.heading, self.v, self.omega)):
+            raise PlayerError("%s has sample arrays of different lengths; export it again." % where)
+        if self.dt <= 0 or self.track_width <= 0 or self.wheel_diameter_left <= 0 or self.wheel_diameter_right <= 0:
+            raise PlayerError("%s has a non-positive dt, wheel diameter or track width." % where)
+        for polarity in (self.left_polarity, self.right_polarity):
+            if polarity not in ("normal", "inversed"):
+                raise PlayerError("%s has motor polarity %r; use 'normal' or 'inversed'." % (where, polarity))
+        self.holds.sort(key=lambda h: (h.t, 0 if h.kind == STOP else 1))
+        # The end of the show is the last hold: settle there, then stop.
+        self.holds.append(Hold(self.duration, END, None, None, 0.0))
+
+    def reference(self, t):
+        # type: (float) -> tuple
+        """The planned (x, y, theta rad, v m/s, omega rad/s anticlockwise) at show time ``t``."""
+        pos = t / self.dt
+        last = len(self.x) - 1
+        if pos <= 0:
+            i, f = 0, 0.0
+        elif pos >= last:
+            i, f = last, 0.0
+        else:
+            i = int(pos)
+            f = pos - i
+        j = min(i + 1, last)
+        x = self.x[i] + f * (self.x[j] - self.x[i])
+        y = self.y[i] + f * (self.y[j] - self.y[i])
+        dh = (self.heading[j] - self.heading[i] + 180.0) % 360.0 - 180.0
+        theta = compass_to_math(self.heading[i] + f * dh)
+        v = self.v[i] + f * (self.v[j] - self.v[i])
+        omega = -math.radians(self.omega[i] + f * (self.omega[j] - self.omega[i]))
+        return x, y, theta, v, omega
+
+    def segment_index(self, t):
+        # type: (float) -> int
+        """The index of the segment planned at show time ``t`` (-1 before the first)."""
+        found = -1
+        for index, start, _end in self.segments:
+            if start <= t:
+                found = index
+            else:
+                break
+        return found
+
+
+class Hold(object):
+    """A point where the reference clock stops: a stop, a barrier arrival or the end."""
+
+    def __init__(self, t, kind, segment, barrier, release):
+        # type: (float, str, object, object, float) -> None
+        self.t = t
+        self.kind = kind
+        self.segment = segment
+        self.barrier = barrier
+        self.release = release
+
+
+def load_table(path):
+    # type: (str) -> Table
+    """Read and check the table file at ``path``."""
+    try:
+        with open(path, "r") as handle:
+            doc = json.load(handle)
+    except (OSError, IOError) as exc:
+        raise PlayerError("cannot read the table %s (%s)." % (path, exc.strerror or exc))
+    except ValueError as exc:
+        raise PlayerError("the table %s is not valid JSON (%s); export it again." % (path, exc))
+    return Table(doc, path)
+
+
+# --- the pose filter --------------------------------------------------------------------------
+
+
+def _mat_mul(a, b):
+    # type: (list, list) -> list
+    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
+def _transpose(a):
+    # type: (list) -> list
+    return [[a[j][i] for j in range(3)] for i in range(3)]
+
+
+def _inverse(a):
+    # type: (list) -> list
+    (p, q, r), (s, t, u), (v, w, x) = a
+    det = p * (t * x - u * w) - q * (s * x - u * v) + r * (s * w - t * v)
+    inv = [[t * x - u * w, r * w - q * x, q * u - r * t],
+           [u * v - s * x, p * x - r * v, r * s - p * u],
+           [s * w - t * v, q * v - p * w, p * t - q * s]]
+    return [[c / det for c in row] for row in inv]
+
+
+class PoseFilter(object):
+    """Pose from wheel encoders, fused with a gyro and with late external fixes (an EKF).
+
+    Prediction integrates the wheels' travel (midpoint rule); its covariance grows with each
+    wheel's travel (``slip_sigma``).  With a gyro, the heading increment is a complementary blend
+    (``gyro_weight`` from the gyro, the rest from the encoders); the gyro's bias is learnt while
+    both wheels stand still.  A fix (x, y, heading taken at time t) is an EKF update against the
+    estimate stored for time t; the correction is carried to the present by rotating the
+    displacement since t by the heading correction.
+    """
+
+    def __init__(self, table, pose):
+        # type: (Table, tuple) -> None
+        g = table.gains
+        self.gains = g
+        self.table = table
+        self.x, self.y, self.theta = pose
+        self.cov = [[1e-6, 0.0, 0.0], [0.0, 1e-6, 0.0], [0.0, 0.0, 1e-6]]
+        self.left = None  # type: Optional[float]
+        self.right = None  # type: Optional[float]
+        self.gyro = None  # type: Optional[float]
+        self.gyro_bias = 0.0  # deg/s
+        self.still_time = 0.0
+        self.history = []  # type: list
+        self.fixes_used = 0
+
+    def predict(self, now, dt, left_deg, right_deg, gyro_deg):
+        # type: (float, float, float, float, Optional[float]) -> None
+        """Advance by the encoder readings (degrees) and, if given, the gyro angle (compass degrees)."""
+        if self.left is None or self.right is None:
+            self.left, self.right, self.gyro = left_deg, right_deg, gyro_deg
+            self._remember(now)
+            return
+        table = self.table
+        dl = (left_deg - self.left) * math.pi * table.wheel_diameter_left / 360.0
+        dr = (right_deg - self.right) * math.pi * table.wheel_diameter_right / 360.0
+        rate_l = abs(left_deg - self.left) / dt if dt > 0 else 0.0
+        rate_r = abs(right_deg - self.right) / dt if dt > 0 else 0.0
+        self.left, self.right = left_deg, right_deg
+        ds = 0.5 * (dl + dr)
+        dtheta = (dr - dl) / table.track_width
+        if gyro_deg is not None and self.gyro is not None:
+            raw = gyro_deg - self.gyro
+            still = rate_l < self.gains["still_speed"] and rate_r < self.gains["still_speed"]
+            if still and dt > 0:
+                self.still_time += dt
+                alpha = min(1.0, dt / self.gains["gyro_bias_time"])
+                if self.still_time > 0.5:
+                    self.gyro_bias += alpha * (raw / dt - self.gyro_bias)
+            else:
+                self.still_time = 0.0
+            gyro_dtheta = -math.radians(raw - self.gyro_bias * dt)
+            w = self.gains["gyro_weight"]
+            dtheta = w * gyro_dtheta + (1.0 - w) * dtheta
+        if gyro_deg is not None:
+            self.gyro = gyro_deg
+        mid = self.theta + 0.5 * dtheta
+        c, s = math.cos(mid), math.sin(mid)
+        self.x += ds * c
+        self.y += ds * s
+        self.theta = wrap(self.theta + dtheta)
+        # Covariance: F P F^T + Q, with wheel-travel noise mapped through the kinematics.
+        f = [[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]]
+        sig = self.gains["slip_sigma"]
+        vl = (sig * dl) ** 2 + 1e-10
+        vr = (sig * dr) ** 2 + 1e-10
+        b = table.track_width
+        # d(pose)/d(dl, dr)
+        j = [[0.5 * c, 0.5 * c], [0.5 * s, 0.5 * s], [-1.0 / b, 1.0 / b]]
+        heading_scale = (1.0 - self.gains["gyro_weight"]) ** 2 if gyro_deg is not None else 1.0
+        q = [[j[i][0] * j[k][0] * vl + j[i][1] * j[k][1] * vr for k in range(3)] for i in range(3)]
+        if gyro_deg is not None:
+            q[2][2] = q[2][2] * heading_scale + (math.radians(0.5) * abs(dtheta) + 1e-6) ** 2
+        fp = _mat_mul(f, self.cov)
+        self.cov = [[a + bq for a, bq in zip(ra, rq)] for ra, rq in zip(_mat_mul(fp, _transpose(f)), q)]
+        self._remember(now)
+
+    def _remember(self, now):
+        # type: (float) -> None
+        self.history.append((now, self.x, self.y, self.theta, [row[:] for row in self.cov]))
+        horizon = now - self.gains["fix_history"]
+        while self.history and self.history[0][0] < horizon:
+            self.history.pop(0)
+
+    def fix(self, taken, x, y, heading_deg):
+        # type: (float, float, float, float) -> bool
+        """Fuse an external pose fix taken at monotonic time ``taken``; False if it is too old."""
+        if not self.history or taken < self.history[0][0]:
+            return False
+        past = self.history[-1]
+        for record in self.history:
+            if record[0] >= taken:
+                past = record
+                break
+        _t, px, py, ptheta, pcov = past
+        sp = self.gains["fix_sigma_position"] ** 2
+        sh = math.radians(self.gains["fix_sigma_heading"]) ** 2
+        s = [[pcov[i][k] + (sp if i == k and i < 2 else (sh if i == k else 0.0)) for k in range(3)]
+             for i in range(3)]
+        gain = _mat_mul(pcov, _inverse(s))
+        innovation = [x - px, y - py, wrap(compass_to_math(heading_deg) - ptheta)]
+        delta = [sum(gain[i][k] * innovation[k] for k in range(3)) for i in range(3)]
+        # Carry the correction to now: the displacement since the fix turns with the heading fix.
+        ox, oy = self.x - px, self.y - py
+        c, sn = math.cos(delta[2]), math.sin(delta[2])
+        self.x = px + delta[0] + c * ox - sn * oy
+        self.y = py + delta[1] + sn * ox + c * oy
+        self.theta = wrap(self.theta + delta[2])
+        ikh = [[(1.0 if i == k else 0.0) - gain[i][k] for k in range(3)] for i in range(3)]
+        self.cov = _mat_mul(ikh, self.cov)
+        # The stored estimates since the fix move with it, so that the next late fix is placed
+        # against corrected history.
+        moved = []
+        for record in self.history:
+            if record[0] < taken:
+                continue
+            hx, hy = record[1] - px, record[2] - py
+            moved.append((record[0], px + delta[0] + c * hx - sn * hy, py + delta[1] + sn * hx + c * hy,
+                          wrap(record[3] + delta[2]), [row[:] for row in self.cov]))
+        self.history = moved
+        self.fixes_used += 1
+        return True
+
+    def pose(self):
+        # type: () -> tuple
+        """The estimate (x, y, theta in radians, anticlockwise from +x)."""
+        return self.x, self.y, self.theta
+
+
+# --- the controller ---------------------------------------------------------------------------
+
+
+class WheelGain(object):
+    """Each wheel's speed-regulation gain, measured: encoder travel / commanded travel.
+
+    A wheel that turns 8 % slower than commanded (a weak motor, a dragging axle, a low battery)
+    would otherwise need a standing tracking error to make up for it.  The commands the motors
+    act on now were sent ``lead`` seconds ago; both travels decay with ``gain_time``.
+    """
+
+    def __init__(self, gains):
+        # type: (dict) -> None
+        self.gains = gains
+        self.left = 1.0
+        self.right = 1.0
+        self.measured = [0.0, 0.0]
+        self.commanded = [0.0, 0.0]
+        self.previous = None  # type: Optional[Tuple[float, float]]
+
+    def update(self, now, dt, left_deg, right_deg, acting):
+        # type: (float, float, float, float, tuple) -> None
+        """Add one period: encoder positions now and the speeds the motors acted on."""
+        if self.previous is None or dt <= 0:
+            self.previous = (left_deg, right_deg)
+            return
+        g = self.gains
+        keep = math.exp(-dt / g["gain_time"])
+        moved = (left_deg - self.previous[0], right_deg - self.previous[1])
+        self.previous = (left_deg, right_deg)
+        estimates = []
+        for i in range(2):
+            speed = acting[i]
+            sign = 1.0 if speed >= 0 else -1.0
+            self.measured[i] = keep * self.measured[i] + sign * moved[i]
+            self.commanded[i] = keep * self.commanded[i] + abs(speed) * dt
+            if self.commanded[i] >= g["gain_min_travel"]:
+                ratio = self.measured[i] / self.commanded[i]
+                estimates.append(max(1.0 - g["gain_range"], min(1.0 + g["gain_range"], ratio)))
+            else:
+                estimates.append(self.left if i == 0 else self.right)
+        self.left, self.right = estimates[0], estimates[1]
+
+
+class Command(object):
+    """Wheel speeds for one period, deg/s of wheel rotation, positive driving forward."""
+
+    def __init__(self, left, right):
+        # type: (float, float) -> None
+        self.left = left
+        self.right = right
+
+
+class Controller(object):
+    """The player's brain: one ``step`` per control period, no I/O.
+
+    ``step(now, left, right, gyro)`` takes the monotonic time and the encoder positions (degrees;
+    the gyro angle in compass degrees or None) and returns a ``Command``.  ``release`` decides
+    when a barrier lets the robot go: by default at its planned release time (a robot alone on a
+    test bench); a conductor (or the simulator) passes its own.
+    """
+
+    def __init__(self, table, release=None):
+        # type: (Table, Optional[Callable[[Any, float, float], bool]]) -> None
+        self.table = table
+        self.gains = table.gains
+        x, y, heading = table.initial_pose
+        self.filter = PoseFilter(table, (x, y, compass_to_math(heading)))
+        self.release = release if release is not None else self._planned_release  # type: Callable[[Any, float, float], bool]
+        self.t0 = None  # type: Optional[float]
+        self.last = 0.0
+        self.tau = 0.0
+        self.rate = 1.0
+        self.hold_index = 0
+        self.mode = "track"  # track, settle, wait, done
+        self.mode_since = 0.0
+        self.still_since = 0.0
+        self.cmd_left = 0.0
+        self.cmd_right = 0.0
+        self.finished = False
+        self.events = []  # type: list
+        self.record = {}  # type: dict
+        self.sent = []  # type: list
+        self.wheel_gain = WheelGain(self.gains)
+
+    @staticmethod
+    def _planned_release(barrier, show_time, release_at):
+        # type: (Any, float, float) -> bool
+        return show_time >= release_at
+
+    def show_time(self, now):
+        # type: (float) -> float
+        """Seconds since the show started for this robot."""
+        return now - self.t0 if self.t0 is not None else 0.0
+
+    def waiting_at(self):
+        # type: () -> object
+        """The barrier index this robot waits at (settled, ready to go), or None."""
+        hold = self.table.holds[self.hold_index] if self.hold_index < len(self.table.holds) else None
+        if self.mode == "wait" and hold is not None and hold.kind == BARRIER:
+            return hold.barrier
+        return None
+
+    def step(self, now, left_deg, right_deg, gyro_deg=None):
+        # type: (float, float, float, Optional[float]) -> Command
+        """One control period: estimate, advance the reference, compute wheel speeds."""
+        g = self.gains
+        if self.t0 is None:
+            self.t0 = now
+            self.last = now
+            self.mode_since = now
+        dt = max(0.0, now - self.last)
+        self.last = now
+        self.wheel_gain.update(now, dt, left_deg, right_deg, self._sent_at(now - g["lead"]))
+        self.filter.predict(now, dt, left_deg, right_deg, gyro_deg)
+        x, y, theta = self.filter.pose()
+        hold = self.table.holds[self.hold_index]
+        if self.mode == "track":
+            rx, ry, rth, _v, _w = self.table.reference(self.tau)
+            ex, ey, eth = self._errors(x, y, theta, rx, ry, rth)
+            vr_sign = 1.0 if _v >= 0 else -1.0
+            behind = ex * vr_sign if abs(_v) > 1e-3 else 0.0
+            target = 1.0 - (max(behind, abs(ey)) - g["slow_from"]) / g["slow_span"]
+            target = min(1.0, max(0.0, target))
+            step = dt / g["rate_time"]
+            self.rate += max(-step, min(step, target - self.rate))
+            self.tau += self.rate * dt
+            if self.tau >= hold.t:
+                self.tau = hold.t
+                self._enter("settle", now)
+        if self.mode == "track":
+            left, right = self._track(x, y, theta)
+        elif self.mode == "settle":
+            left, right, settled = self._settle(x, y, theta, hold, now)
+            if settled:
+                self._leave_hold(hold, now)
+        elif self.mode == "wait":
+            left, right, _ok = self._settle(x, y, theta, hold, now)
+            if self.release(hold.barrier, self.show_time(now), hold.release):
+                self.events.append(("release", hold.barrier, self.show_time(now)))
+                self.tau = max(self.tau, hold.release)
+                self.rate = 1.0
+                self.hold_index += 1
+                self._enter("track", now)
+        else:
+            left, right = 0.0, 0.0
+        left, right = self._limit(left / self.wheel_gain.left, right / self.wheel_gain.right, dt)
+        self.cmd_left, self.cmd_right = left, right
+        self.sent.append((now, left, right))
+        while len(self.sent) > 2 and self.sent[1][0] <= now - 1.0:
+            self.sent.pop(0)
+        self.record = {
+            "t": now,
+            "show_time": self.show_time(now),
+            "left": left_deg,
+            "right": right_deg,
+            "gyro": gyro_deg,
+            "pose": [x, y, math_to_compass(theta)],
+            "tau": self.tau,
+            "segment": self.table.segment_index(self.tau),
+            "mode": self.mode,
+            "command": [left, right],
+            "wheel_gain": [self.wheel_gain.left, self.wheel_gain.right],
+        }
+        return Command(left, right)
+
+    def _sent_at(self, when):
+        # type: (float) -> tuple
+        """The wheel speeds sent at monotonic time ``when`` (what the motors act on now)."""
+        found = (0.0, 0.0)
+        for t, left, right in self.sent:
+            if t <= when:
+                found = (left, right)
+            else:
+                break
+        return found
+
+    def _enter(self, mode, now):
+        # type: (str, float) -> None
+        self.mode = mode
+        self.mode_since = now
+        self.still_since = now
+
+    def _leave_hold(self, hold, now):
+        # type: (Hold, float) -> None
+        x, y, theta = self.filter.pose()
+        self.events.append(("settled", hold.kind, hold.segment, hold.barrier, self.show_time(now),
+                            (x, y, math_to_compass(theta))))
+        if hold.kind == STOP:
+            self.hold_index += 1
+            self.rate = 1.0
+            self._enter("track", now)
+        elif hold.kind == BARRIER:
+            self._enter("wait", now)
+        else:
+            self._enter("done", now)
+            self.finished = True
+
+    @staticmethod
+    def _errors(x, y, theta, rx, ry, rth):
+        # type: (float, float, float, float, float, float) -> tuple
+        dx, dy = rx - x, ry - y
+        c, s = math.cos(theta), math.sin(theta)
+        return c * dx + s * dy, -s * dx + c * dy, wrap(rth - theta)
+
+    def _track(self, x, y, theta):
+        # type: (float, float, float) -> tuple
+        g = self.gains
+        rx, ry, rth, vr, wr = self.table.reference(self.tau)
+        ex, ey, eth = self._errors(x, y, theta, rx, ry, rth)
+        _fx, _fy, _fth, vf, wf = self.table.reference(self.tau + g["lead"] * self.rate)
+        vf *= self.rate
+        wf *= self.rate
+        vr *= self.rate
+        speed = max(abs(vr), g["v_floor"] * self.rate)
+        # Kanayama's law with |v_r| in the heading term: stable forwards and backing.
+        v = vf * math.cos(eth) + g["k_x"] * ex
+        w = wf + vr * g["k_y"] * ey + speed * g["k_theta"] * math.sin(eth)
+        return self._wheels(v, w)
+
+    def _settle(self, x, y, theta, hold, now):
+        # type: (float, float, float, Hold, float) -> tuple
+        g = self.gains
+        rx, ry, rth, _v, _w = self.table.reference(hold.t)
+        ex, ey, eth = self._errors(x, y, theta, rx, ry, rth)
+        dist = math.hypot(ex, ey)
+        v = max(-g["settle_speed"], min(g["settle_speed"], g["settle_k_x"] * ex))
+        w = g["settle_k_theta"] * eth + g["settle_k_y"] * v * ey
+        turn = math.radians(g["settle_turn"])
+        w = max(-turn, min(turn, w))
+        left, right = self._wheels(v, w)
+        on_mark = dist <= g["settle_position"] and abs(math.degrees(eth)) <= g["settle_heading"]
+        near = dist <= g["tolerance_position"] and abs(math.degrees(eth)) <= g["tolerance_heading"]
+        timeout = g["settle_stop_timeout"] if hold.kind == STOP else g["settle_hold_timeout"]
+        waited = now - self.mode_since
+        if not on_mark:
+            self.still_since = now
+        if now - self.still_since >= g["settle_still_time"] or (near and waited >= timeout):
+            return 0.0, 0.0, True
+        return left, right, waited >= 2.0 * timeout
+
+    def _wheels(self, v, w):
+        # type: (float, float) -> tuple
+        """Wheel speeds (deg/s) for body speed v (m/s) and anticlockwise rate w (rad/s)."""
+        half = 0.5 * self.table.track_width
+        left = (v - w * half) * 360.0 / (math.pi * self.table.wheel_diameter_left)
+        right = (v + w * half) * 360.0 / (math.pi * self.table.wheel_diameter_right)
+        return left, right
+
+    def _limit(self, left, right, dt):
+        # type: (float, float, float) -> tuple
+        top = self.table.max_wheel_speed
+        biggest = max(abs(left), abs(right))
+        if biggest > top:
+            left, right = left * top / biggest, right * top / biggest
+        # Acceleration limit per wheel, scaled together so the curvature holds.
+        most = self.table.max_wheel_acceleration * max(dt, 1e-3)
+        dl, dr = left - self.cmd_left, right - self.cmd_right
+        over = max(abs(dl), abs(dr)) / most
+        if over > 1.0:
+            dl, dr = dl / over, dr / over
+        return self.cmd_left + dl, self.cmd_right + dr
+
+
+# --- the EV3 -----------------------------------------------------------------------------------
+
+
+class Ev3Drive(object):
+    """Both large motors (and the gyro, if fitted) through python-ev3dev2."""
+
+    def __init__(self, table):
+        # type: (Table) -> None
+        from ev3dev2 import DeviceNotFound
+        from ev3dev2.motor import LargeMotor
+
+        self.motors = []  # type: list
+        ports = ((table.left_port, table.left_polarity, "left"), (table.right_port, table.right_polarity, "right"))
+        for port, polarity, side in ports:
+            try:
+                motor = LargeMotor(_output(port))
+            except DeviceNotFound:
+                self.stop()
+                raise PlayerError("no large motor on port %s (the %s wheel); plug it in or fix the "
+                                  "robot's hardware in the export." % (port, side))
+            motor.stop_action = "brake"
+            motor.polarity = polarity
+            self.motors.append(motor)
+        self.gyro = None  # type: Any
+        if table.gyro_port is not None:
+            from ev3dev2.sensor.lego import GyroSensor
+            try:
+                self.gyro = GyroSensor(_input(table.gyro_port))
+                self.gyro.mode = "GYRO-ANG"
+            except DeviceNotFound:
+                self.stop()
+                raise PlayerError("no gyro sensor on port %s; plug it in or export without a gyro."
+                                  % table.gyro_port)
+        self.sent = [None, None]  # type: list
+
+    def read(self):
+        # type: () -> tuple
+        """Encoder positions (degrees) and the gyro angle (compass degrees, or None)."""
+        left = float(self.motors[0].position)
+        right = float(self.motors[1].position)
+        gyro = float(self.gyro.angle) if self.gyro is not None else None
+        return left, right, gyro
+
+    def command(self, cmd):
+        # type: (Command) -> None
+        """Send the wheel speeds through the motors' speed regulation."""
+        for i, speed in enumerate((cmd.left, cmd.right)):
+            value = int(round(speed))
+            if value != self.sent[i]:
+                motor = self.motors[i]
+                motor.speed_sp = value
+                motor.run_forever()
+                self.sent[i] = value
+
+    def stop(self):
+        # type: () -> None
+        """Stop every opened motor; never raises (it runs while the player is already failing)."""
+        for motor in self.motors:
+            try:
+                motor.stop()
+            except Exception:  # noqa: BLE001 -- a motor that is gone cannot be stopped; stop the others
+                pass
+
+
+def _output(port):
+    # type: (str) -> str
+    from ev3dev2 import motor as m
+    name = "OUTPUT_" + port.upper().replace("OUT", "")
+    if not hasattr(m, name):
+        raise PlayerError("unknown motor port %r; use A, B, C or D." % port)
+    return str(getattr(m, name))
+
+
+def _input(port):
+    # type: (str) -> str
+    from ev3dev2 import sensor as s
+    name = "INPUT_" + port.upper().replace("IN", "")
+    if not hasattr(s, name):
+        raise PlayerError("unknown sensor port %r; use 1, 2, 3 or 4." % port)
+    return str(getattr(s, name))
+
+
+def use_sysfs_root(root):
+    # type: (str) -> None
+    """Point python-ev3dev2 at a device tree other than /sys/class (a test bench).
+
+    Regular files keep stale bytes after a shorter write (sysfs does not), so on such a tree each
+    attribute write ends with a newline, as python-ev3dev2's own tests do; real sysfs accepts the
+    same bytes.
+    """
+    import ev3dev2
+    ev3dev2.Device.DEVICE_ROOT_PATH = root
+    original = ev3dev2.Device._set_attribute
+
+    def _set_attribute(self, attribute, name, value):
+        # type: (Any, Any, str, Any) -> Any
+        if isinstance(value, str):
+            value = value.encode()
+        return original(self, attribute, name, value + b"\n")
+
+    ev3dev2.Device._set_attribute = _set_attribute
+
+
+class FixReceiver(object):
+    """External pose fixes as UDP datagrams: JSON {"x", "y", "heading", "age"} (age in seconds)."""
+
+    def __init__(self, port):
+        # type: (int) -> None
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("", port))
+        self.sock.setblocking(False)
+
+    def poll(self, now):
+        # type: (float) -> list
+        """Every fix received since the last call, as (taken, x, y, heading)."""
+        out = []  # type: List[Tuple[float, float, float, float]]
+        while True:
+            try:
+                data = self.sock.recv(4096)
+            except (BlockingIOError, InterruptedError):
+                return out
+            try:
+                msg = json.loads(data.decode("utf-8"))
+                out.append((now - float(msg.get("age", 0.0)), float(msg["x"]), float(msg["y"]),
+                            float(msg["heading"])))
+            except (ValueError, KeyError, TypeError, AttributeError):
+                continue
+
+
+def play(controller, drive, log=None, clock=time.monotonic, sleep=time.sleep, fixes=None):
+    # type: (Controller, Ev3Drive, Any, Callable[[], float], Callable[[float], None], Optional[FixReceiver]) -> None
+    """Run the show: one controller step per period until the end; the caller stops the motors."""
+    period = controller.table.dt
+    next_tick = clock()
+    while not controller.finished:
+        now = clock()
+        if fixes is not None:
+            for taken, fx, fy, fh in fixes.poll(now):
+                controller.filter.fix(taken, fx, fy, fh)
+        left, right, gyro = drive.read()
+        cmd = controller.step(now, left, right, gyro)
+        drive.command(cmd)
+        if log is not None:
+            log.write(json.dumps(controller.record) + "\n")
+        next_tick += period
+        now = clock()
+        if next_tick < now - period:
+            next_tick = now  # overran by more than a period: do not try to catch up in a burst
+        wait = next_tick - now
+        if wait > 0:
+            sleep(wait)
+
+
+def _terminate(signum, frame):
+    # type: (int, Any) -> None
+    raise KeyboardInterrupt()
+
+
+def main(argv=None):
+    # type: (Optional[List[str]]) -> int
+    """``python3 ccr_player.py TABLE [--sysfs ROOT] [--log FILE] [--fixes PORT]``; the exit code."""
+    parser = argparse.ArgumentParser(prog="ccr_player.py", description="Play one robot's CCR table on an EV3.")
+    parser.add_argument("table", help="the robot's table (ROBOT.json from `ccr ev3 export`)")
+    parser.add_argument("--sysfs", metavar="ROOT", help="device tree instead of /sys/class (test bench)")
+    parser.add_argument("--log", metavar="FILE", help="write one JSON line per control period to FILE")
+    parser.add_argument("--fixes", type=int, metavar="PORT", help="listen for external pose fixes on this UDP port")
+    args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
+    drive = None  # type: Optional[Ev3Drive]
+    log = None  # type: Any
+    try:
+        table = load_table(args.table)
+        if args.sysfs:
+            use_sysfs_root(args.sysfs)
+        try:
+            import ev3dev2  # noqa: F401
+        except ImportError:
+            raise PlayerError("python-ev3dev2 is not installed; run the player on ev3dev or pip install python-ev3dev2.")
+        drive = Ev3Drive(table)
+        if args.log:
+            log = open(args.log, "w")
+        fixes = FixReceiver(args.fixes) if args.fixes else None
+        play(Controller(table), drive, log, fixes=fixes)
+        return 0
+    except PlayerError as exc:
+        sys.stderr.write("ccr_player: error: %s\n" % exc)
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("ccr_player: interrupted; motors stopped.\n")
+        return 130
+    except Exception as exc:  # noqa: BLE001 -- one sentence for the technician, motors stopped below
+        sys.stderr.write("ccr_player: error: %s: %s (motors stopped).\n" % (type(exc).__name__, exc))
+        return 3
+    finally:
+        if drive is not None:
+            drive.stop()
+        if log is not None:
+            log.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
