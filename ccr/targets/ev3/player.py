@@ -514,11 +514,13 @@ class Controller(object):
             if self.tau >= hold.t:
                 self.tau = hold.t
                 self._enter("settle", now)
+        settled_segment = None
         if self.mode == "track":
             left, right = self._track(x, y, theta)
         elif self.mode == "settle":
             left, right, settled = self._settle(x, y, theta, hold, now)
             if settled:
+                settled_segment = hold.segment
                 self._leave_hold(hold, now)
         elif self.mode == "wait":
             left, right, _ok = self._settle(x, y, theta, hold, now)
@@ -547,6 +549,7 @@ class Controller(object):
             "mode": self.mode,
             "command": [left, right],
             "wheel_gain": [self.wheel_gain.left, self.wheel_gain.right],
+            "settled": settled_segment,
         }
         return Command(left, right)
 

@@ -25,7 +25,10 @@ def add_parser(subparsers: Any) -> None:
         "(motor lag, slip, calibration errors, noise) and write DIR/executed.json.",
     )
     sim.add_argument("plan", metavar="PLAN_OR_SCRIPT", help="a show script or a plan.json")
-    sim.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the plant's errors and noise (default 0)")
+    sim.add_argument(
+        "--seed", type=int, default=0, metavar="N",
+        help="seed of the plant's errors and noise (default 0)"
+    )
     sim.add_argument(
         "--plant",
         default="stage",

@@ -1,0 +1,132 @@
+"""The real player process on the real python-ev3dev2, driving a fake sysfs tree that a plant moves.
+
+These tests run the shipped ``ccr_player.py`` as its own process, exactly as on a brick, with
+``--sysfs`` pointing the library at a tree under tmp_path.  A plant thread in the test reads the
+speeds the player sends and rewrites the encoder files in place.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from ccr.targets.ev3.table import export_tables
+from ccr.targets.sim.plant import ENCODER_VISIBLE, Plant, PlantParams
+from ccr.targets.sim.sysfs import SysfsPlant, heading_error, make_tree, pose_at
+from tests.targets.shows import SHORT, plan_of
+
+pytest.importorskip("ev3dev2")
+
+
+def _start(
+    plan: dict[str, Any], tmp: Path, params: PlantParams, ports: tuple[str, ...] = ("B", "C"), seed: int = 1
+) -> tuple[subprocess.Popen[str], SysfsPlant, Path]:
+    out = tmp / "ev3"
+    export_tables(plan, out)
+    robot = plan["robots"][0]
+    folders = make_tree(tmp / "sys", ports)
+    pose = (robot["initial_pose"]["x"], robot["initial_pose"]["y"], robot["initial_pose"]["heading"])
+    plant = Plant(params, robot["type"]["wheel_diameter"], robot["type"]["track_width"], pose, seed)
+    harness = SysfsPlant(plant, folders)
+    harness.start()
+    log = tmp / "log.jsonl"
+    proc = subprocess.Popen(
+        [sys.executable, str(out / "ccr_player.py"), str(out / f"{robot['name']}.json"), "--sysfs", str(tmp / "sys"),
+         "--log", str(log)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    return proc, harness, log
+
+
+def _finish(proc: subprocess.Popen[str], harness: SysfsPlant, timeout: float) -> tuple[int, str]:
+    try:
+        _out, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        time.sleep(0.1)
+        harness.stop()
+    assert harness.error is None, harness.error
+    return proc.returncode, err
+
+
+def test_player_ends_every_stop_on_its_mark(tmp_path: Path) -> None:
+    plan = plan_of(SHORT)
+    proc, harness, log = _start(plan, tmp_path, ENCODER_VISIBLE)
+    code, err = _finish(proc, harness, timeout=plan["duration"] * 2 + 20)
+    assert code == 0, err
+    assert harness.last_command(0) == "stop" and harness.last_command(1) == "stop"
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    t0 = records[0]["t"]
+    settled = [(r["t"], r["settled"]) for r in records if r["settled"] is not None]
+    segments = plan["robots"][0]["segments"]
+    assert [s for _t, s in settled] == list(range(len(segments)))
+    start = 0.0
+    for (when, index), seg in zip(settled, segments, strict=True):
+        x, y, heading = pose_at(harness.trace, when)
+        want = seg["end_pose"]
+        assert math.hypot(x - want["x"], y - want["y"]) <= 0.01, (index, x, y, want)
+        assert heading_error(heading, want["heading"]) <= 1.0, (index, heading, want)
+        ratio = (when - t0 - start) / (seg["t_end"] - seg["t_start"])
+        assert 0.97 <= ratio <= 1.3, (index, ratio)
+        start = when - t0
+    # Never more than 3 cm from the planned path.
+    px, py = plan["robots"][0]["samples"]["x"], plan["robots"][0]["samples"]["y"]
+    worst = max(min(math.hypot(x - a, y - b) for a, b in zip(px, py, strict=True)) for _t, x, y, _h in harness.trace[::10])
+    assert worst <= 0.03
+
+
+def test_ctrl_c_stops_the_motors(tmp_path: Path) -> None:
+    plan = plan_of(SHORT)
+    proc, harness, _log = _start(plan, tmp_path, ENCODER_VISIBLE)
+    running = False
+    end = time.monotonic() + 20
+    while time.monotonic() < end and proc.poll() is None:
+        if harness.last_command(0) == "run-forever" and abs(harness.plant.speed[0]) > 50:
+            running = True
+            break
+        time.sleep(0.02)
+    assert running, "the player never drove"
+    proc.send_signal(signal.SIGINT)
+    code, err = _finish(proc, harness, timeout=10)
+    assert code == 130
+    assert "motors stopped" in err and "Traceback" not in err
+    assert harness.last_command(0) == "stop" and harness.last_command(1) == "stop"
+
+
+def test_missing_motor_stops_the_other_and_says_so(tmp_path: Path) -> None:
+    plan = plan_of(SHORT)
+    proc, harness, _log = _start(plan, tmp_path, ENCODER_VISIBLE, ports=("B",))
+    code, err = _finish(proc, harness, timeout=20)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "port C" in lines[0] and "Traceback" not in err
+    assert harness.last_command(0) == "stop"
+
+
+def test_bad_table_is_one_sentence(tmp_path: Path) -> None:
+    out = tmp_path / "ev3"
+    export_tables(plan_of(SHORT), out)
+    table = out / "Bot.json"
+    doc = json.loads(table.read_text())
+    doc["version"] = 99
+    table.write_text(json.dumps(doc))
+    proc = subprocess.run([sys.executable, str(out / "ccr_player.py"), str(table)], capture_output=True, text=True,
+                          timeout=30, check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "version 99" in proc.stderr
+    table.write_text("{not json")
+    proc = subprocess.run([sys.executable, str(out / "ccr_player.py"), str(table)], capture_output=True, text=True,
+                          timeout=30, check=False)
+    assert proc.returncode == 2 and "not valid JSON" in proc.stderr and proc.stderr.count("\n") == 1
