@@ -37,6 +37,9 @@ DEFAULT_GAINS = {
     "v_floor": 0.05,  # m/s: keeps heading correction alive while a move starts or stops
     # Feed-forward is read this far ahead of the reference: the motors' lag plus actuation latency.
     "lead": 0.06,  # s
+    # The tracking law may change a wheel's speed this many times faster than the type's
+    # acceleration limit: a plan that brakes at the limit leaves feedback no room otherwise.
+    "accel_margin": 1.5,
     # Reference clock: full speed while the robot is less than slow_from behind, stopped at
     # slow_from + slow_span; the clock's rate changes by at most 1 / rate_time per second.
     "slow_from": 0.004,  # m
@@ -643,7 +646,7 @@ class Controller(object):
         if biggest > top:
             left, right = left * top / biggest, right * top / biggest
         # Acceleration limit per wheel, scaled together so the curvature holds.
-        most = self.table.max_wheel_acceleration * max(dt, 1e-3)
+        most = self.gains["accel_margin"] * self.table.max_wheel_acceleration * max(dt, 1e-3)
         dl, dr = left - self.cmd_left, right - self.cmd_right
         over = max(abs(dl), abs(dr)) / most
         if over > 1.0:
