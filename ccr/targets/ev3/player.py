@@ -66,8 +66,11 @@ DEFAULT_GAINS = {
     "gain_min_travel": 20.0,  # deg of commanded travel in the window before the estimate counts
     # Pose filter.
     "slip_sigma": 0.03,  # relative std of each wheel's travel (slip, tyre wear)
-    "gyro_weight": 0.98,  # share of the heading increment taken from the gyro
-    "gyro_bias_time": 2.0,  # s: averaging time of the gyro bias at standstill
+    "still_time": 0.3,  # s without an encoder count before the robot counts as standing
+    "gyro_warmup": 10.0,  # s standing still before the show when a gyro is fitted
+    "gyro_time": 0.1,  # s: how fast the heading follows the gyro's angle
+    "gyro_sigma": 0.5,  # deg: the gyro angle's error (whole-degree steps, noise)
+    "gyro_bias_time": 60.0,  # s: memory of the gyro bias learnt at standstill
     "fix_sigma_position": 0.01,  # m
     "fix_sigma_heading": 1.0,  # deg
     "fix_history": 2.0,  # s of pose history kept to place late fixes
@@ -259,18 +262,19 @@ def _inverse(a):
 
 
 class PoseFilter(object):
-    """Pose from wheel encoders, fused with a gyro and with late external fixes (an EKF).
+    """Pose from wheel encoders, fused with a gyro and with late external fixes.
 
     Prediction integrates the wheels' travel (midpoint rule); its covariance grows with each
-    wheel's travel (``slip_sigma``).  With a gyro, the heading increment is a complementary blend
-    (``gyro_weight`` from the gyro, the rest from the encoders); the gyro's bias is learnt while
-    both wheels stand still.  A fix (x, y, heading taken at time t) is an EKF update against the
-    estimate stored for time t; the correction is carried to the present by rotating the
-    displacement since t by the heading correction.
+    wheel's travel (``slip_sigma``).  With a gyro, the heading is a complementary filter: the
+    encoders give the fast part, the gyro's angle (less the drift learnt while the wheels stand
+    still) pulls the estimate with time constant ``gyro_time``, so slip cannot turn the estimate
+    away for long and the gyro's whole-degree steps are smoothed.  A fix (x, y, heading taken at
+    time t) is an extended-Kalman update against the estimate stored for time t; the correction is
+    carried to the present by rotating the displacement since t by the heading correction.
     """
 
     def __init__(self, table, pose):
-        # type: (Table, tuple) -> None
+        # type: (Table, Tuple[float, float, float]) -> None
         g = table.gains
         self.gains = g
         self.table = table
@@ -279,41 +283,55 @@ class PoseFilter(object):
         self.left = None  # type: Optional[float]
         self.right = None  # type: Optional[float]
         self.gyro = None  # type: Optional[float]
-        self.gyro_bias = 0.0  # deg/s
+        self.gyro_zero = 0.0  # math heading (rad) at gyro angle 0, drift removed
+        self.gyro_drift = 0.0  # deg the gyro has counted without the robot turning
+        self.gyro_bias = 0.0  # deg/s, learnt while still
+        self.bias_angle = 0.0  # deg gathered while still
+        self.bias_time = 0.0  # s still
         self.still_time = 0.0
-        self.history = []  # type: list
+        self.history = []  # type: List[Tuple[float, float, float, float]]
         self.fixes_used = 0
 
     def predict(self, now, dt, left_deg, right_deg, gyro_deg):
         # type: (float, float, float, float, Optional[float]) -> None
         """Advance by the encoder readings (degrees) and, if given, the gyro angle (compass degrees)."""
+        g = self.gains
         if self.left is None or self.right is None:
-            self.left, self.right, self.gyro = left_deg, right_deg, gyro_deg
+            self.left, self.right = left_deg, right_deg
+            if gyro_deg is not None:
+                self.gyro = gyro_deg
+                self.gyro_zero = self.theta + math.radians(gyro_deg)
             self._remember(now)
             return
         table = self.table
         dl = (left_deg - self.left) * math.pi * table.wheel_diameter_left / 360.0
         dr = (right_deg - self.right) * math.pi * table.wheel_diameter_right / 360.0
-        rate_l = abs(left_deg - self.left) / dt if dt > 0 else 0.0
-        rate_r = abs(right_deg - self.right) / dt if dt > 0 else 0.0
+        wheels_still = left_deg == self.left and right_deg == self.right
         self.left, self.right = left_deg, right_deg
         ds = 0.5 * (dl + dr)
         dtheta = (dr - dl) / table.track_width
+        alpha = 0.0
         if gyro_deg is not None and self.gyro is not None:
             raw = gyro_deg - self.gyro
-            still = rate_l < self.gains["still_speed"] and rate_r < self.gains["still_speed"]
-            if still and dt > 0:
-                self.still_time += dt
-                alpha = min(1.0, dt / self.gains["gyro_bias_time"])
-                if self.still_time > 0.5:
-                    self.gyro_bias += alpha * (raw / dt - self.gyro_bias)
-            else:
-                self.still_time = 0.0
-            gyro_dtheta = -math.radians(raw - self.gyro_bias * dt)
-            w = self.gains["gyro_weight"]
-            dtheta = w * gyro_dtheta + (1.0 - w) * dtheta
-        if gyro_deg is not None:
             self.gyro = gyro_deg
+            self.still_time = self.still_time + dt if wheels_still else 0.0
+            if self.still_time > g["still_time"]:
+                # No encoder count for a while: the robot stands, so whatever the gyro counts is
+                # drift.  (A single period without a count is only a slow wheel.)
+                self.gyro_drift += raw
+                if self.still_time > 1.0:
+                    # Whole-degree counts: the bias is the angle gathered over all still time
+                    # (slowly forgotten, since it drifts), not an average of per-period rates.
+                    keep = math.exp(-dt / g["gyro_bias_time"])
+                    self.bias_angle = keep * self.bias_angle + raw
+                    self.bias_time = keep * self.bias_time + dt
+                    if self.bias_time > 1.0:
+                        self.gyro_bias = self.bias_angle / self.bias_time
+            else:
+                self.gyro_drift += self.gyro_bias * dt
+            gyro_theta = self.gyro_zero - math.radians(gyro_deg - self.gyro_drift)
+            alpha = min(1.0, dt / g["gyro_time"])
+            dtheta += alpha * wrap(gyro_theta - (self.theta + dtheta))
         mid = self.theta + 0.5 * dtheta
         c, s = math.cos(mid), math.sin(mid)
         self.x += ds * c
@@ -321,25 +339,29 @@ class PoseFilter(object):
         self.theta = wrap(self.theta + dtheta)
         # Covariance: F P F^T + Q, with wheel-travel noise mapped through the kinematics.
         f = [[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]]
-        sig = self.gains["slip_sigma"]
-        vl = (sig * dl) ** 2 + 1e-10
-        vr = (sig * dr) ** 2 + 1e-10
+        sig = g["slip_sigma"]
+        vl = (sig * dl) ** 2 + 1e-12
+        vr = (sig * dr) ** 2 + 1e-12
         b = table.track_width
-        # d(pose)/d(dl, dr)
         j = [[0.5 * c, 0.5 * c], [0.5 * s, 0.5 * s], [-1.0 / b, 1.0 / b]]
-        heading_scale = (1.0 - self.gains["gyro_weight"]) ** 2 if gyro_deg is not None else 1.0
         q = [[j[i][0] * j[k][0] * vl + j[i][1] * j[k][1] * vr for k in range(3)] for i in range(3)]
-        if gyro_deg is not None:
-            q[2][2] = q[2][2] * heading_scale + (math.radians(0.5) * abs(dtheta) + 1e-6) ** 2
-        fp = _mat_mul(f, self.cov)
-        self.cov = [[a + bq for a, bq in zip(ra, rq)] for ra, rq in zip(_mat_mul(fp, _transpose(f)), q)]
+        p = _mat_mul(_mat_mul(f, self.cov), _transpose(f))
+        p = [[p[i][k] + q[i][k] for k in range(3)] for i in range(3)]
+        if alpha > 0:
+            # The gyro's pull shrinks the heading's uncertainty towards the gyro's own.
+            for i in range(3):
+                p[i][2] *= 1.0 - alpha
+                p[2][i] *= 1.0 - alpha
+            # ... but never below it: the gyro's angle carries its whole-degree steps and drift.
+            p[2][2] = max(p[2][2] + (alpha * math.radians(g["gyro_sigma"])) ** 2, math.radians(g["gyro_sigma"]) ** 2)
+        self.cov = p
         self._remember(now)
 
     def _remember(self, now):
         # type: (float) -> None
-        self.history.append((now, self.x, self.y, self.theta, [row[:] for row in self.cov]))
+        self.history.append((now, self.x, self.y, self.theta))
         horizon = now - self.gains["fix_history"]
-        while self.history and self.history[0][0] < horizon:
+        while len(self.history) > 1 and self.history[0][0] < horizon:
             self.history.pop(0)
 
     def fix(self, taken, x, y, heading_deg):
@@ -352,37 +374,40 @@ class PoseFilter(object):
             if record[0] >= taken:
                 past = record
                 break
-        _t, px, py, ptheta, pcov = past
+        _t, px, py, ptheta = past
         sp = self.gains["fix_sigma_position"] ** 2
         sh = math.radians(self.gains["fix_sigma_heading"]) ** 2
-        s = [[pcov[i][k] + (sp if i == k and i < 2 else (sh if i == k else 0.0)) for k in range(3)]
-             for i in range(3)]
-        gain = _mat_mul(pcov, _inverse(s))
+        r = [[sp, 0.0, 0.0], [0.0, sp, 0.0], [0.0, 0.0, sh]]
+        p = self.cov
+        s = [[p[i][k] + r[i][k] for k in range(3)] for i in range(3)]
+        gain = _mat_mul(p, _inverse(s))
         innovation = [x - px, y - py, wrap(compass_to_math(heading_deg) - ptheta)]
         delta = [sum(gain[i][k] * innovation[k] for k in range(3)) for i in range(3)]
         # Carry the correction to now: the displacement since the fix turns with the heading fix.
-        ox, oy = self.x - px, self.y - py
         c, sn = math.cos(delta[2]), math.sin(delta[2])
-        self.x = px + delta[0] + c * ox - sn * oy
-        self.y = py + delta[1] + sn * ox + c * oy
-        self.theta = wrap(self.theta + delta[2])
-        ikh = [[(1.0 if i == k else 0.0) - gain[i][k] for k in range(3)] for i in range(3)]
-        self.cov = _mat_mul(ikh, self.cov)
-        # The stored estimates since the fix move with it, so that the next late fix is placed
-        # against corrected history.
         moved = []
         for record in self.history:
             if record[0] < taken:
                 continue
             hx, hy = record[1] - px, record[2] - py
             moved.append((record[0], px + delta[0] + c * hx - sn * hy, py + delta[1] + sn * hx + c * hy,
-                          wrap(record[3] + delta[2]), [row[:] for row in self.cov]))
-        self.history = moved
+                          wrap(record[3] + delta[2])))
+        ox, oy = self.x - px, self.y - py
+        self.x = px + delta[0] + c * ox - sn * oy
+        self.y = py + delta[1] + sn * ox + c * oy
+        self.theta = wrap(self.theta + delta[2])
+        self.gyro_zero += delta[2]  # the gyro now agrees with the corrected heading
+        # Joseph form: stays symmetric and positive definite whatever the gain.
+        ikh = [[(1.0 if i == k else 0.0) - gain[i][k] for k in range(3)] for i in range(3)]
+        krk = _mat_mul(_mat_mul(gain, r), _transpose(gain))
+        joseph = _mat_mul(_mat_mul(ikh, p), _transpose(ikh))
+        self.cov = [[joseph[i][k] + krk[i][k] for k in range(3)] for i in range(3)]
+        self.history = moved or self.history[-1:]
         self.fixes_used += 1
         return True
 
     def pose(self):
-        # type: () -> tuple
+        # type: () -> Tuple[float, float, float]
         """The estimate (x, y, theta in radians, anticlockwise from +x)."""
         return self.x, self.y, self.theta
 
@@ -490,13 +515,22 @@ class Controller(object):
             return hold.barrier
         return None
 
+    def prepare(self, now, left_deg, right_deg, gyro_deg=None):
+        # type: (float, float, float, Optional[float]) -> Command
+        """One period before the show, standing still: the pose filter learns the gyro's drift."""
+        dt = max(0.0, now - self.last) if self.filter.left is not None else 0.0
+        self.last = now
+        self.filter.predict(now, dt, left_deg, right_deg, gyro_deg)
+        return Command(0.0, 0.0)
+
     def step(self, now, left_deg, right_deg, gyro_deg=None):
         # type: (float, float, float, Optional[float]) -> Command
         """One control period: estimate, advance the reference, compute wheel speeds."""
         g = self.gains
         if self.t0 is None:
             self.t0 = now
-            self.last = now
+            if self.filter.left is None:
+                self.last = now
             self.mode_since = now
         dt = max(0.0, now - self.last)
         self.last = now
@@ -509,8 +543,10 @@ class Controller(object):
             ex, ey, eth = self._errors(x, y, theta, rx, ry, rth)
             vr_sign = 1.0 if _v >= 0 else -1.0
             behind = ex * vr_sign if abs(_v) > 1e-3 else 0.0
-            target = 1.0 - (max(behind, abs(ey)) - g["slow_from"]) / g["slow_span"]
-            target = min(1.0, max(0.0, target))
+            target = min(1.0, max(0.0, 1.0 - (behind - g["slow_from"]) / g["slow_span"]))
+            # Off to the side, slow down but never stop: only moving on can fix a lateral error.
+            sideways = min(1.0, max(0.0, (abs(ey) - g["slow_from"]) / g["slow_span"]))
+            target = min(target, 1.0 - 0.5 * sideways)
             step = dt / g["rate_time"]
             self.rate += max(-step, min(step, target - self.rate))
             self.tau += self.rate * dt
@@ -526,7 +562,10 @@ class Controller(object):
                 settled_segment = hold.segment
                 self._leave_hold(hold, now)
         elif self.mode == "wait":
+            # Hold the mark with the motors stopped; correct only if pushed off it.
             left, right, _ok = self._settle(x, y, theta, hold, now)
+            if not self._off_mark(x, y, theta, hold):
+                left, right = 0.0, 0.0
             if self.release(hold.barrier, self.show_time(now), hold.release):
                 self.events.append(("release", hold.barrier, self.show_time(now)))
                 self.tau = max(self.tau, hold.release)
@@ -587,6 +626,13 @@ class Controller(object):
         else:
             self._enter("done", now)
             self.finished = True
+
+    def _off_mark(self, x, y, theta, hold):
+        # type: (float, float, float, Hold) -> bool
+        g = self.gains
+        rx, ry, rth, _v, _w = self.table.reference(hold.t)
+        ex, ey, eth = self._errors(x, y, theta, rx, ry, rth)
+        return math.hypot(ex, ey) > g["tolerance_position"] or abs(math.degrees(eth)) > g["tolerance_heading"]
 
     @staticmethod
     def _errors(x, y, theta, rx, ry, rth):
@@ -788,6 +834,16 @@ def play(controller, drive, log=None, clock=time.monotonic, sleep=time.sleep, fi
     """Run the show: one controller step per period until the end; the caller stops the motors."""
     period = controller.table.dt
     next_tick = clock()
+    if drive.gyro is not None:
+        # Stand still first: the gyro's drift is learnt before the show clock starts.
+        warm_until = next_tick + controller.gains["gyro_warmup"]
+        while clock() < warm_until:
+            left, right, gyro = drive.read()
+            drive.command(controller.prepare(clock(), left, right, gyro))
+            next_tick += period
+            wait = next_tick - clock()
+            if wait > 0:
+                sleep(wait)
     while not controller.finished:
         now = clock()
         if fixes is not None:

@@ -69,7 +69,7 @@ STAGE = PlantParams(
     latency=0.02,
     jitter=0.002,
     gyro_bias=0.5,
-    gyro_drift=0.02,
+    gyro_drift=0.002,
     gyro_noise=0.3,
 )
 
@@ -193,7 +193,7 @@ class Plant:
             travel = [0.0, 0.0]
             for i, diameter in enumerate((self.d_left, self.d_right)):
                 speed = self.speed[i] + (self.target[i] - self.speed[i]) * blend
-                if p.speed_noise:
+                if p.speed_noise and self.target[i] != 0.0:  # a braked motor holds still
                     speed += self.rng.gauss(0.0, p.speed_noise) * math.sqrt(blend if blend < 1.0 else 1.0)
                 speed = max(-MOTOR_TOP_SPEED, min(MOTOR_TOP_SPEED, speed))
                 self.speed[i] = speed

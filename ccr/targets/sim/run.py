@@ -127,6 +127,17 @@ class _Robot(_Actor):
         self.starts = {}
         self.segment = -1
         self.events_seen = 0
+        if self.gyro:
+            # As the player does: stand still before the show while the gyro's drift is learnt.
+            warmup = self.controller.gains["gyro_warmup"]
+            plant.t = -warmup
+            t = -warmup
+            while t < -1e-9:
+                plant.advance(t)
+                left, right = plant.encoders()
+                plant.command(*_pair(self.controller.prepare(t, left, right, plant.gyro())))
+                t += table.dt
+            plant.advance(0.0)
 
     def waiting_at(self) -> int | None:
         found = self.controller.waiting_at()
@@ -272,6 +283,10 @@ class _OpenLoop(_Actor):
     def hold_until(self, end: float, grid: list[float]) -> None:
         self.plant.command(0.0, 0.0)
         _record_to(self, self.plant, end, grid, end, False)
+
+
+def _pair(cmd: player.Command) -> tuple[float, float]:
+    return cmd.left, cmd.right
 
 
 def simulate(
