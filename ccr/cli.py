@@ -66,6 +66,9 @@ def _parser() -> argparse.ArgumentParser:
     from ccr.targets.sim import command as sim_command
 
     sim_command.add_parser(sub)
+    from ccr.targets.ev3 import calibrate as calibrate_command
+
+    calibrate_command.add_parser(sub)
     return parser
 
 

@@ -125,15 +125,17 @@ class Plant:
         track_width: float,
         pose: tuple[float, float, float],
         seed: int | str,
+        noise_seed: int | None = None,
     ) -> None:
         self.params = params
-        self.rng = random.Random(f"ccr-plant:{seed}")
-        rng = self.rng
+        rng = random.Random(f"ccr-plant:{seed}")
         p = params
         self.d_left = wheel_diameter * (1.0 + p.wheel_error_left + rng.uniform(-p.wheel_spread, p.wheel_spread))
         self.d_right = wheel_diameter * (1.0 + p.wheel_error_right + rng.uniform(-p.wheel_spread, p.wheel_spread))
         self.track = track_width * (1.0 + p.track_error + rng.uniform(-p.track_spread, p.track_spread))
         self.gyro_bias_now = rng.uniform(-p.gyro_bias, p.gyro_bias)
+        # The build comes from the seed; ``noise_seed`` repeats a run of the same robot with new noise.
+        self.rng = rng if noise_seed is None else random.Random(f"ccr-plant:{seed}:noise:{noise_seed}")
         self.gyro_offset = 0.0  # deg: integrated bias and drift
         self.t = 0.0
         self.x, self.y = pose[0], pose[1]

@@ -296,12 +296,14 @@ def simulate(
     sensors: str = "encoders",
     settings: dict[str, dict[str, Any]] | None = None,
     open_loop: bool = False,
+    noise_seed: int | None = None,
 ) -> dict[str, Any]:
     """Execute ``plan`` (a plan.json document); the ``executed.json`` document.
 
     ``sensors`` is ``encoders``, ``gyro`` (encoders + gyro) or ``fixes`` (encoders + gyro +
     external fixes); ``settings`` are the per-robot settings of ``ccr ev3 export --robots``
-    (calibration, gains); ``open_loop`` plays the wheel tables without feedback instead.
+    (calibration, gains); ``open_loop`` plays the wheel tables without feedback instead;
+    ``noise_seed`` repeats the run of the same robots (the same build errors) with new noise.
     """
     if sensors not in SENSORS:
         raise ValueError(f"unknown sensors {sensors!r}; use one of {', '.join(SENSORS)}")
@@ -318,7 +320,7 @@ def simulate(
             actors.append(_Human(table, barriers.release))
             continue
         rtype = robot["type"]
-        body = Plant(plant, rtype["wheel_diameter"], rtype["track_width"], pose, f"{seed}:{robot['name']}")
+        body = Plant(plant, rtype["wheel_diameter"], rtype["track_width"], pose, f"{seed}:{robot['name']}", noise_seed)
         if open_loop:
             actors.append(_OpenLoop(table, doc, body))
         else:
