@@ -48,6 +48,9 @@ DEFAULT_GAINS = {
     # Settle phase at stops, barriers and the end.
     "settle_position": 0.004,  # m: target; a stop is accepted within tolerance_position
     "settle_heading": 0.4,  # deg
+    "accept_position": 0.007,  # m: ... or within these for accept_time
+    "accept_heading": 0.7,  # deg
+    "accept_time": 0.25,  # s
     "tolerance_position": 0.01,  # m
     "tolerance_heading": 1.0,  # deg
     "settle_stop_timeout": 1.5,  # s at an ordinary stop
@@ -65,7 +68,7 @@ DEFAULT_GAINS = {
     "gain_range": 0.25,
     "gain_min_travel": 20.0,  # deg of commanded travel in the window before the estimate counts
     # Pose filter.
-    "slip_sigma": 0.03,  # relative std of each wheel's travel (slip, tyre wear)
+    "slip_sigma": 0.1,  # relative std of each wheel's travel (slip, tyre wear)
     "still_time": 0.3,  # s without an encoder count before the robot counts as standing
     "gyro_warmup": 10.0,  # s standing still before the show when a gyro is fitted
     "gyro_time": 0.1,  # s: how fast the heading follows the gyro's angle
@@ -291,6 +294,8 @@ class PoseFilter(object):
         self.still_time = 0.0
         self.history = []  # type: List[Tuple[float, float, float, float]]
         self.fixes_used = 0
+        # Only fixes need the covariance; without them the brick saves the matrix work.
+        self.with_covariance = False
 
     def predict(self, now, dt, left_deg, right_deg, gyro_deg):
         # type: (float, float, float, float, Optional[float]) -> None
@@ -337,7 +342,15 @@ class PoseFilter(object):
         self.x += ds * c
         self.y += ds * s
         self.theta = wrap(self.theta + dtheta)
-        # Covariance: F P F^T + Q, with wheel-travel noise mapped through the kinematics.
+        if self.with_covariance:
+            self._propagate(ds, c, s, dl, dr, alpha)
+        self._remember(now)
+
+    def _propagate(self, ds, c, s, dl, dr, alpha):
+        # type: (float, float, float, float, float, float) -> None
+        """Covariance: F P F^T + Q, with wheel-travel noise mapped through the kinematics."""
+        g = self.gains
+        table = self.table
         f = [[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]]
         sig = g["slip_sigma"]
         vl = (sig * dl) ** 2 + 1e-12
@@ -355,7 +368,6 @@ class PoseFilter(object):
             # ... but never below it: the gyro's angle carries its whole-degree steps and drift.
             p[2][2] = max(p[2][2] + (alpha * math.radians(g["gyro_sigma"])) ** 2, math.radians(g["gyro_sigma"]) ** 2)
         self.cov = p
-        self._remember(now)
 
     def _remember(self, now):
         # type: (float) -> None
@@ -489,6 +501,7 @@ class Controller(object):
         self.mode = "track"  # track, settle, wait, done
         self.mode_since = 0.0
         self.still_since = 0.0
+        self.good_since = 0.0
         self.cmd_left = 0.0
         self.cmd_right = 0.0
         self.finished = False
@@ -611,6 +624,7 @@ class Controller(object):
         self.mode = mode
         self.mode_since = now
         self.still_since = now
+        self.good_since = now
 
     def _leave_hold(self, hold, now):
         # type: (Hold, float) -> None
@@ -667,13 +681,23 @@ class Controller(object):
         turn = math.radians(g["settle_turn"])
         w = max(-turn, min(turn, w))
         left, right = self._wheels(v, w)
-        on_mark = dist <= g["settle_position"] and abs(math.degrees(eth)) <= g["settle_heading"]
-        near = dist <= g["tolerance_position"] and abs(math.degrees(eth)) <= g["tolerance_heading"]
+        heading = abs(math.degrees(eth))
+        on_mark = dist <= g["settle_position"] and heading <= g["settle_heading"]
+        good = dist <= g["accept_position"] and heading <= g["accept_heading"]
+        near = dist <= g["tolerance_position"] and heading <= g["tolerance_heading"]
         timeout = g["settle_stop_timeout"] if hold.kind == STOP else g["settle_hold_timeout"]
         waited = now - self.mode_since
         if not on_mark:
             self.still_since = now
-        if now - self.still_since >= g["settle_still_time"] or (near and waited >= timeout):
+        if not good:
+            self.good_since = now
+        # On the mark briefly, or close to it for a while (a noisy estimate flickers around the
+        # tighter bound), or within tolerance when time is up.
+        if (
+            now - self.still_since >= g["settle_still_time"]
+            or now - self.good_since >= g["accept_time"]
+            or (near and waited >= timeout)
+        ):
             return 0.0, 0.0, True
         return left, right, waited >= 2.0 * timeout
 
@@ -892,7 +916,9 @@ def main(argv=None):
         if args.log:
             log = open(args.log, "w")
         fixes = FixReceiver(args.fixes) if args.fixes else None
-        play(Controller(table), drive, log, fixes=fixes)
+        controller = Controller(table)
+        controller.filter.with_covariance = fixes is not None
+        play(controller, drive, log, fixes=fixes)
         return 0
     except PlayerError as exc:
         sys.stderr.write("ccr_player: error: %s\n" % exc)

@@ -116,7 +116,7 @@ class Plant:
     """
 
     #: Integration step (s): well below the motor lag and the control period.
-    STEP = 0.004
+    STEP = 0.01
 
     def __init__(
         self,

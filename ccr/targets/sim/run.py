@@ -118,6 +118,7 @@ class _Robot(_Actor):
         self.table = table
         self.plant = plant
         self.controller = player.Controller(table, release=release)
+        self.controller.filter.with_covariance = sensors == "fixes"
         self.gyro = sensors in ("gyro", "fixes")
         self.fixes = sensors == "fixes"
         self.trace = _Trace()
