@@ -181,8 +181,9 @@ def main() -> None:
 
     three = plan_document(ROOT / "examples" / "three_robots.py")
     print(player_cost(three))
-    print(done_criteria(three, args.seeds))
-    print(table(f"examples/three_robots.py, stage plant, {args.seeds} seeds", run_show(three, args.seeds, STAGE)))
+    if args.seeds:
+        print(done_criteria(three, args.seeds))
+        print(table(f"examples/three_robots.py, stage plant, {args.seeds} seeds", run_show(three, args.seeds, STAGE)))
     if args.big_seeds:
         if args.big_plan:
             big = plan_document(args.big_plan)
@@ -195,7 +196,8 @@ def main() -> None:
                 show.write_text(text, encoding="utf-8")
                 big = plan_document(show)
         print(done_criteria(big, args.big_seeds))
-        print(table(f"generated 8 x 200 show, stage plant, {args.big_seeds} seeds", run_show(big, args.big_seeds, STAGE)))
+        name = f"generated 8 x 200 show, stage plant, {args.big_seeds} seeds"
+        print(table(name, run_show(big, args.big_seeds, STAGE)))
 
 
 if __name__ == "__main__":
