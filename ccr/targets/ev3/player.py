@@ -60,8 +60,7 @@ DEFAULT_GAINS = {
     "settle_k_y": 60.0,  # 1/m^2 (times v)
     "settle_speed": 0.06,  # m/s
     "settle_turn": 30.0,  # deg/s
-    "still_speed": 8.0,  # deg/s of wheel rotation: below it a wheel counts as stopped
-    "settle_still_time": 0.08,  # s within tolerance and still before a stop counts as settled
+    "settle_still_time": 0.08,  # s on the mark before a stop counts as settled
     # Wheel gain estimate: measured / commanded wheel travel over this averaging time, within
     # [1 - gain_range, 1 + gain_range]; commands are divided by it.
     "gain_time": 1.5,  # s

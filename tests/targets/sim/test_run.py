@@ -64,7 +64,9 @@ def test_cli_sim(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     plan = tmp_path / "plan.json"
     plan.write_text(json.dumps(plan_of(DUET)))
     out = tmp_path / "out"
-    assert main(["sim", str(plan), "--seed", "2", "--plant", "encoder-visible", "--out", str(out)]) == 0
+    png = tmp_path / "paths.png"
+    assert main(["sim", str(plan), "--seed", "2", "--plant", "encoder-visible", "--out", str(out), "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     text = capsys.readouterr().out
     assert "A: worst path error" in text and "barrier show.py:" in text
     executed = json.loads((out / "executed.json").read_text())
