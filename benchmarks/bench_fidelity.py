@@ -36,9 +36,9 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from ccr.targets.ev3 import player  # noqa: E402
-from ccr.targets.ev3.calibrate import _plans, solve  # noqa: E402
+from ccr.targets.ev3.calibrate import solve  # noqa: E402
+from ccr.targets.ev3.command import calibration_plans, plan_document  # noqa: E402
 from ccr.targets.ev3.table import robot_table  # noqa: E402
-from ccr.targets.plan_input import plan_document  # noqa: E402
 from ccr.targets.sim.plant import ENCODER_VISIBLE, STAGE, PlantParams  # noqa: E402
 from ccr.targets.sim.run import simulate  # noqa: E402
 from ccr.targets.sim.umbmark import measure  # noqa: E402
@@ -92,7 +92,7 @@ def calibration(plan: dict[str, Any], plant: PlantParams, seed: int, runs: dict[
 
 
 def run_show(plan: dict[str, Any], seeds: int, plant: PlantParams) -> dict[str, Figures]:
-    runs = _plans("ev3", 1.0)
+    runs = calibration_plans("ev3", 1.0)
     out = {mode: Figures() for mode in MODES}
     for seed in range(seeds):
         settings = calibration(plan, plant, seed, runs)

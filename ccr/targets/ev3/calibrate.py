@@ -1,4 +1,4 @@
-"""``ccr calibrate ROBOT_TYPE``: UMBmark square runs (Borenstein & Feng 1996) for one robot type.
+"""UMBmark square runs (Borenstein & Feng 1996) for one robot type; ``ccr calibrate`` is in ``command.py``.
 
 The robot drives a square with rounded corners clockwise and anticlockwise, and one straight run,
 on its encoders alone.  Unequal wheel diameters bend its straight legs and a wrong track width
@@ -13,20 +13,12 @@ floor's average slip, which is what the player needs.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
-import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ccr.fileio import write_atomic
-
 RUNS = ("cw", "ccw", "straight")
-EXIT_OK = 0
-EXIT_BAD_INPUT = 2
 
 
 def run_scripts(type_name: str, side: float = 1.0, radius: float = 0.3) -> dict[str, str]:
@@ -100,71 +92,3 @@ def solve(plans: dict[str, dict[str, Any]], measured: dict[str, list[list[float]
         if np.all(np.abs(delta) < 1e-9 * scale):
             break
     return {"wheel_diameter_left": float(p[0]), "wheel_diameter_right": float(p[1]), "track_width": float(p[2])}
-
-
-def _plans(type_name: str, side: float) -> dict[str, dict[str, Any]]:
-    from ccr.compile import compile_source
-
-    sources = run_scripts(type_name, side)
-    return {run: compile_source(src, f"umbmark_{run}.py").plan.to_json() for run, src in sources.items()}
-
-
-def add_parser(subparsers: Any) -> None:
-    """Register ``ccr calibrate``."""
-    cal = subparsers.add_parser(
-        "calibrate",
-        help="UMBmark calibration of a robot type: write the runs, then compute wheels and track",
-        description="Without --measurements: write the calibration runs (scripts and EV3 tables) into DIR and "
-        "say how to measure them. With --measurements FILE: compute the effective wheel diameters and "
-        "track width and write them as a robot settings file for `ccr ev3 export --robots`.",
-    )
-    cal.add_argument("robot_type", metavar="ROBOT_TYPE", help="a built-in type name (ev3)")
-    cal.add_argument("--side", type=float, default=1.0, metavar="M", help="side of the square (default 1 m)")
-    cal.add_argument("--out", default="calibration", metavar="DIR", help="output folder (default ./calibration)")
-    cal.add_argument(
-        "--measurements", metavar="FILE", help="JSON {cw: [[right, forward], ...], ccw: [...], straight: [...]}"
-    )
-    cal.set_defaults(run=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """The ``ccr calibrate`` command; the exit code."""
-    from ccr.diagnostics import CCRError
-    from ccr.targets.ev3.table import export_tables
-
-    out = Path(args.out)
-    try:
-        plans = _plans(args.robot_type, args.side)
-    except CCRError as exc:
-        for diag in exc.diagnostics:
-            print(diag.format(), file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if not args.measurements:
-        for name, source in run_scripts(args.robot_type, args.side).items():
-            write_atomic(out / f"umbmark_{name}.py", source)
-            export_tables(plans[name], out / name)
-        print(
-            f"wrote the UMBmark runs for {args.robot_type} to {out}: cw/, ccw/, straight/ (copy each to the brick).\n"
-            "Mark the start, run each table 5 times from the mark (facing the same way), and measure where the "
-            "wheel axle's midpoint ends: metres to the right and forward of the start mark, as seen from behind "
-            f"the robot at the start. Write them into a JSON file like\n"
-            '  {"cw": [[0.012, -0.030], ...], "ccw": [[...], ...], "straight": [[...], ...]}\n'
-            f"and run: ccr calibrate {args.robot_type} --measurements FILE --out {out}"
-        )
-        return EXIT_OK
-    try:
-        measured = json.loads(Path(args.measurements).read_text(encoding="utf-8"))
-        if not isinstance(measured, dict):
-            raise ValueError("expected a JSON object with cw, ccw and straight")
-        result = solve(plans, measured)
-    except (OSError, ValueError) as exc:
-        print(f"ccr: error: {args.measurements}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    path = out / f"{args.robot_type}.robots.json"
-    write_atomic(path, json.dumps({args.robot_type: {k: round(v, 6) for k, v in result.items()}}, indent=2) + "\n")
-    print(
-        f"{args.robot_type}: wheel diameters left {result['wheel_diameter_left'] * 1000:.2f} mm, right "
-        f"{result['wheel_diameter_right'] * 1000:.2f} mm, track {result['track_width'] * 1000:.1f} mm -> {path} "
-        "(use it with ccr ev3 export --robots)"
-    )
-    return EXIT_OK

@@ -1,12 +1,16 @@
-"""``ccr ev3 export PLAN_OR_SCRIPT --out DIR``: one table per robot plus the player, ready for scp."""
+"""``ccr ev3 export PLAN_OR_SCRIPT --out DIR`` (tables and the player, ready for scp) and ``ccr calibrate``."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
+from pathlib import Path
 from typing import Any
 
 from ccr.diagnostics import CCRError
+from ccr.fileio import write_atomic
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -39,7 +43,6 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Export the tables; the exit code."""
     from ccr.targets.ev3.table import TableError, export_tables, robot_settings
-    from ccr.targets.plan_input import plan_document
 
     try:
         settings = robot_settings(args.robots)
@@ -55,4 +58,81 @@ def run(args: argparse.Namespace) -> int:
     tables = [p.name for p in written[:-1]]
     print(f"exported {len(tables)} table{'s' if len(tables) != 1 else ''} ({', '.join(tables) or 'none'}) "
           f"and {written[-1].name} -> {args.out}")
+    return EXIT_OK
+
+
+def plan_document(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The plan of a script (compiled) or a plan.json (loaded), as its plan.json document."""
+    from ccr.compile import plan_of
+
+    return plan_of(path).to_json()
+
+
+def calibration_plans(type_name: str, side: float = 1.0) -> dict[str, dict[str, Any]]:
+    """The compiled UMBmark runs of ``type_name`` as plan documents."""
+    from ccr.compile import compile_source
+    from ccr.targets.ev3.calibrate import run_scripts
+
+    sources = run_scripts(type_name, side)
+    return {run: compile_source(src, f"umbmark_{run}.py").plan.to_json() for run, src in sources.items()}
+
+
+def add_calibrate_parser(subparsers: Any) -> None:
+    """Register ``ccr calibrate`` (UMBmark, ``ccr.targets.ev3.calibrate``)."""
+    cal = subparsers.add_parser(
+        "calibrate",
+        help="UMBmark calibration of a robot type: write the runs, then compute wheels and track",
+        description="Without --measurements: write the calibration runs (scripts and EV3 tables) into DIR and "
+        "say how to measure them. With --measurements FILE: compute the effective wheel diameters and "
+        "track width and write them as a robot settings file for `ccr ev3 export --robots`.",
+    )
+    cal.add_argument("robot_type", metavar="ROBOT_TYPE", help="a built-in type name (ev3)")
+    cal.add_argument("--side", type=float, default=1.0, metavar="M", help="side of the square (default 1 m)")
+    cal.add_argument("--out", default="calibration", metavar="DIR", help="output folder (default ./calibration)")
+    cal.add_argument(
+        "--measurements", metavar="FILE", help="JSON {cw: [[right, forward], ...], ccw: [...], straight: [...]}"
+    )
+    cal.set_defaults(run=run_calibrate)
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """The ``ccr calibrate`` command; the exit code."""
+    from ccr.targets.ev3.calibrate import run_scripts, solve
+    from ccr.targets.ev3.table import export_tables
+
+    out = Path(args.out)
+    try:
+        plans = calibration_plans(args.robot_type, args.side)
+    except CCRError as exc:
+        for diag in exc.diagnostics:
+            print(diag.format(), file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not args.measurements:
+        for name, source in run_scripts(args.robot_type, args.side).items():
+            write_atomic(out / f"umbmark_{name}.py", source)
+            export_tables(plans[name], out / name)
+        print(
+            f"wrote the UMBmark runs for {args.robot_type} to {out}: cw/, ccw/, straight/ (copy each to the brick).\n"
+            "Mark the start, run each table 5 times from the mark (facing the same way), and measure where the "
+            "wheel axle's midpoint ends: metres to the right and forward of the start mark, as seen from behind "
+            f"the robot at the start. Write them into a JSON file like\n"
+            '  {"cw": [[0.012, -0.030], ...], "ccw": [[...], ...], "straight": [[...], ...]}\n'
+            f"and run: ccr calibrate {args.robot_type} --measurements FILE --out {out}"
+        )
+        return EXIT_OK
+    try:
+        measured = json.loads(Path(args.measurements).read_text(encoding="utf-8"))
+        if not isinstance(measured, dict):
+            raise ValueError("expected a JSON object with cw, ccw and straight")
+        result = solve(plans, measured)
+    except (OSError, ValueError) as exc:
+        print(f"ccr: error: {args.measurements}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    path = out / f"{args.robot_type}.robots.json"
+    write_atomic(path, json.dumps({args.robot_type: {k: round(v, 6) for k, v in result.items()}}, indent=2) + "\n")
+    print(
+        f"{args.robot_type}: wheel diameters left {result['wheel_diameter_left'] * 1000:.2f} mm, right "
+        f"{result['wheel_diameter_right'] * 1000:.2f} mm, track {result['track_width'] * 1000:.1f} mm -> {path} "
+        "(use it with ccr ev3 export --robots)"
+    )
     return EXIT_OK

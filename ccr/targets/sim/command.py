@@ -50,8 +50,8 @@ def add_parser(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Simulate, write executed.json, print the figures; the exit code."""
+    from ccr.targets.ev3.command import plan_document
     from ccr.targets.ev3.table import TableError, robot_settings
-    from ccr.targets.plan_input import plan_document
     from ccr.targets.sim.plant import load_plant
     from ccr.targets.sim.run import simulate
 

@@ -9,14 +9,15 @@ from pathlib import Path
 import pytest
 
 from ccr.cli import main
-from ccr.targets.ev3.calibrate import _plans, solve
+from ccr.targets.ev3.calibrate import solve
+from ccr.targets.ev3.command import calibration_plans
 from ccr.targets.sim.plant import IDEAL, Plant
 from ccr.targets.sim.umbmark import measure
 
 
 @pytest.fixture(scope="module")
 def plans() -> dict[str, dict[str, object]]:
-    return _plans("ev3", 1.0)
+    return calibration_plans("ev3", 1.0)
 
 
 @pytest.mark.parametrize(("left", "right", "track"), [(0.02, -0.01, 0.03), (-0.015, 0.0, -0.025)])
