@@ -172,15 +172,99 @@ def player_cost(plan: dict[str, Any]) -> str:
     )
 
 
+def agreement(seeds: int) -> str:
+    """The simulator's show time against the real player process on python-ev3dev2 (fake sysfs).
+
+    The UMBmark clockwise square (about 20 s, eight stops) on the encoder-visible plant: once in
+    process, once as ``ccr_player.py`` in its own process against a fake device tree that the same
+    plant (same build, its own noise) moves in real time.
+    """
+    import json
+    import subprocess
+
+    from ccr.targets.ev3.table import export_tables
+    from ccr.targets.sim.plant import Plant
+    from ccr.targets.sim.sysfs import SysfsPlant, make_tree, pose_at
+
+    plan = calibration_plans("ev3", 1.0)["cw"]
+    robot = plan["robots"][0]
+    rows = []
+    for seed in range(seeds):
+        sim = simulate(plan, ENCODER_VISIBLE, seed=seed)
+        sim_errors = [s["end_error"]["position"] for s in sim["robots"][0]["segments"] if s["stops"]]
+        with tempfile.TemporaryDirectory(prefix="ccr-agree-") as tmp_name:
+            tmp = Path(tmp_name)
+            export_tables(plan, tmp / "ev3")
+            folders = make_tree(tmp / "sys")
+            pose = (robot["initial_pose"]["x"], robot["initial_pose"]["y"], robot["initial_pose"]["heading"])
+            body = Plant(ENCODER_VISIBLE, robot["type"]["wheel_diameter"], robot["type"]["track_width"], pose,
+                         f"{seed}:{robot['name']}", noise_seed=1)
+            harness = SysfsPlant(body, folders)
+            harness.start()
+            log = tmp / "log.jsonl"
+            subprocess.run(
+                [sys.executable, str(tmp / "ev3" / "ccr_player.py"), str(tmp / "ev3" / "Bot.json"), "--sysfs",
+                 str(tmp / "sys"), "--log", str(log)], check=True, timeout=plan["duration"] * 3 + 30,
+                capture_output=True,
+            )
+            harness.stop()
+            records = [json.loads(line) for line in log.read_text().splitlines()]
+        t0 = records[0]["t"]
+        real_errors = []
+        segments = robot["segments"]
+        for rec in records:
+            if rec["settled"] is not None:
+                x, y, _h = pose_at(harness.trace, rec["t"])
+                want = segments[rec["settled"]]["end_pose"]
+                real_errors.append(((x - want["x"]) ** 2 + (y - want["y"]) ** 2) ** 0.5)
+        real_show = records[-1]["t"] - t0
+        rows.append(
+            f"| {seed} | {plan['duration']:.2f} s | {sim['show_time']:.2f} s | {real_show:.2f} s "
+            f"| {(real_show / sim['show_time'] - 1) * 100:+.1f} % | {max(sim_errors) * 100:.2f} cm "
+            f"| {max(real_errors) * 100:.2f} cm |"
+        )
+    return "\n".join(
+        [
+            "\nsimulator against the real player (UMBmark cw square, encoder-visible plant)\n",
+            "| seed | planned | simulated | real player | real vs simulated | worst stop, sim | worst stop, real |",
+            "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+            *rows,
+        ]
+    )
+
+
+def crop(plan: dict[str, Any], until: float) -> dict[str, Any]:
+    """The first ``until`` seconds of ``plan``: the segments and barriers that end by then.
+
+    The generated 8 x 200 show lasts about 15 minutes; simulating it whole five ways per seed
+    takes hours on a shared machine, so the benchmark plays its opening.
+    """
+    out = dict(plan)
+    robots = []
+    for robot in plan["robots"]:
+        segments = [s for s in robot["segments"] if s["t_end"] <= until]
+        n = int(until / plan["dt"]) + 1
+        samples = {k: v[:n] for k, v in robot["samples"].items()}
+        robots.append(dict(robot, segments=segments, samples=samples))
+    out["robots"] = robots
+    out["barriers"] = [b for b in plan["barriers"] if b["t"] <= until]
+    out["duration"] = min(plan["duration"], (int(until / plan["dt"])) * plan["dt"])
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seeds", type=int, default=20, help="seeds for examples/three_robots.py")
     ap.add_argument("--big-seeds", type=int, default=3, help="seeds for the generated 8 x 200 show (0 to skip)")
     ap.add_argument("--big-plan", metavar="FILE", help="plan.json of the generated show (else compiled here)")
+    ap.add_argument("--agreement", type=int, default=3, metavar="N", help="seeds of sim vs real player (0 skips)")
+    ap.add_argument("--big-crop", type=float, default=150.0, metavar="S", help="play the generated show's first S s")
     args = ap.parse_args()
 
     three = plan_document(ROOT / "examples" / "three_robots.py")
     print(player_cost(three))
+    if args.agreement:
+        print(agreement(args.agreement))
     if args.seeds:
         print(done_criteria(three, args.seeds))
         print(table(f"examples/three_robots.py, stage plant, {args.seeds} seeds", run_show(three, args.seeds, STAGE)))
@@ -195,8 +279,9 @@ def main() -> None:
                 show = Path(tmp) / "generated_show.py"
                 show.write_text(text, encoding="utf-8")
                 big = plan_document(show)
+        big = crop(big, args.big_crop)
         print(done_criteria(big, args.big_seeds))
-        name = f"generated 8 x 200 show, stage plant, {args.big_seeds} seeds"
+        name = f"generated 8 x 200 show, its first {args.big_crop:.0f} s, stage plant, {args.big_seeds} seeds"
         print(table(name, run_show(big, args.big_seeds, STAGE)))
 
 
