@@ -20,8 +20,25 @@ from ccr.targets.sim.plant import Plant
 FIELD = 15
 
 
-def make_tree(root: Path, ports: tuple[str, ...] = ("B", "C")) -> list[Path]:
-    """Create a tacho motor per port (``motor0`` on the first); their folders."""
+def make_tree(root: Path, ports: tuple[str, ...] = ("B", "C"), gyro_port: str | None = None) -> list[Path]:
+    """Create a tacho motor per port (``motor0`` on the first) and optionally a gyro; the motor folders."""
+    if gyro_port is not None:
+        sensor = root / "lego-sensor" / "sensor0"
+        sensor.mkdir(parents=True, exist_ok=True)
+        for name, text, mode in (
+            ("address", f"ev3-ports:in{gyro_port}", 0o444),
+            ("driver_name", "lego-ev3-gyro", 0o444),
+            ("modes", "GYRO-ANG GYRO-RATE GYRO-FAS GYRO-G&A GYRO-CAL", 0o444),
+            ("mode", "GYRO-ANG", 0o664),
+            ("decimals", "0", 0o444),
+            ("num_values", "1", 0o444),
+            ("units", "deg", 0o444),
+            ("bin_data_format", "s16", 0o444),
+            ("value0", "0".ljust(FIELD), 0o444),
+        ):
+            path = sensor / name
+            path.write_text(text + "\n")
+            path.chmod(mode)
     folders = []
     for i, port in enumerate(ports):
         folder = root / "tacho-motor" / f"motor{i}"
@@ -113,6 +130,8 @@ class SysfsPlant:
         position = [_Attribute(f / "position") for f in self.folders]
         speed = [_Attribute(f / "speed") for f in self.folders]
         state = [_Attribute(f / "state") for f in self.folders]
+        gyro_file = self.folders[0].parent.parent / "lego-sensor" / "sensor0" / "value0"
+        gyro = _Attribute(gyro_file) if gyro_file.exists() else None
         target = [0.0, 0.0]  # a missing motor stays still
         last_cmd = ["" for _ in self.folders]
         next_tick = self.t0
@@ -136,6 +155,8 @@ class SysfsPlant:
                     position[i].write(str(int(polarity * counts[i])))
                     speed[i].write(str(round(polarity * self.plant.speed[i])))
                     state[i].write("running" if abs(self.plant.speed[i]) > 1.0 else "")
+                if gyro is not None:
+                    gyro.write(str(round(self.plant.gyro())))
                 x, y, heading = self.plant.pose()
                 self.trace.append((now, x, y, heading))
                 next_tick += self.period
@@ -145,7 +166,7 @@ class SysfsPlant:
                 elif wait < -0.05:
                     next_tick = time.monotonic()
         finally:
-            for attr in (*position, *speed, *state):
+            for attr in (*position, *speed, *state, *([gyro] if gyro else [])):
                 attr.close()
 
 

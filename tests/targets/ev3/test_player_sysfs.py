@@ -14,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,12 +29,18 @@ pytest.importorskip("ev3dev2")
 
 
 def _start(
-    plan: dict[str, Any], tmp: Path, params: PlantParams, ports: tuple[str, ...] = ("B", "C"), seed: int = 1
+    plan: dict[str, Any],
+    tmp: Path,
+    params: PlantParams,
+    ports: tuple[str, ...] = ("B", "C"),
+    seed: int = 1,
+    settings: dict[str, Any] | None = None,
 ) -> tuple[subprocess.Popen[str], SysfsPlant, Path]:
     out = tmp / "ev3"
-    export_tables(plan, out)
+    export_tables(plan, out, settings)
     robot = plan["robots"][0]
-    folders = make_tree(tmp / "sys", ports)
+    gyro = (settings or {}).get(robot["name"], {}).get("gyro_port")
+    folders = make_tree(tmp / "sys", ports, gyro)
     pose = (robot["initial_pose"]["x"], robot["initial_pose"]["y"], robot["initial_pose"]["heading"])
     plant = Plant(params, robot["type"]["wheel_diameter"], robot["type"]["track_width"], pose, seed)
     harness = SysfsPlant(plant, folders)
@@ -62,13 +69,29 @@ def _finish(proc: subprocess.Popen[str], harness: SysfsPlant, timeout: float) ->
     return proc.returncode, err
 
 
-def test_player_ends_every_stop_on_its_mark(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("params", "settings"),
+    [
+        pytest.param(ENCODER_VISIBLE, None, id="encoders"),
+        # A drifting gyro read through python-ev3dev2's GyroSensor (short warm-up for the test).
+        pytest.param(
+            replace(ENCODER_VISIBLE, gyro_bias=0.3, gyro_noise=0.3),
+            {"Bot": {"gyro_port": "2", "controller": {"gyro_warmup": 2.0}}},
+            id="gyro",
+        ),
+    ],
+)
+def test_player_ends_every_stop_on_its_mark(
+    tmp_path: Path, params: PlantParams, settings: dict[str, Any] | None
+) -> None:
     plan = plan_of(SHORT)
-    proc, harness, log = _start(plan, tmp_path, ENCODER_VISIBLE)
+    proc, harness, log = _start(plan, tmp_path, params, settings=settings)
     code, err = _finish(proc, harness, timeout=plan["duration"] * 2 + 20)
     assert code == 0, err
     assert harness.last_command(0) == "stop" and harness.last_command(1) == "stop"
     records = [json.loads(line) for line in log.read_text().splitlines()]
+    if settings:
+        assert all(r["gyro"] is not None for r in records)
     t0 = records[0]["t"]
     periods = sorted(b["t"] - a["t"] for a, b in itertools.pairwise(records))
     # Timing is the player's to keep only when the machine lets it run every period; on a
