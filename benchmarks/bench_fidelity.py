@@ -234,11 +234,15 @@ def agreement(seeds: int) -> str:
 
 
 def crop(plan: dict[str, Any], until: float) -> dict[str, Any]:
-    """The first ``until`` seconds of ``plan``: the segments and barriers that end by then.
+    """The opening of ``plan``: up to its last barrier of every robot released by ``until``.
 
     The generated 8 x 200 show lasts about 15 minutes; simulating it whole five ways per seed
-    takes hours on a shared machine, so the benchmark plays its opening.
+    takes hours on a shared machine, so the benchmark plays its opening.  It ends at a barrier,
+    where every robot stands still, so no robot is cut off in mid-move.
     """
+    everyone = len(plan["robots"])
+    ends = [b["t"] for b in plan["barriers"] if b["t"] <= until and len(b["robots"]) == everyone]
+    until = max(ends, default=until)
     out = dict(plan)
     robots = []
     for robot in plan["robots"]:
@@ -248,7 +252,7 @@ def crop(plan: dict[str, Any], until: float) -> dict[str, Any]:
         robots.append(dict(robot, segments=segments, samples=samples))
     out["robots"] = robots
     out["barriers"] = [b for b in plan["barriers"] if b["t"] <= until]
-    out["duration"] = min(plan["duration"], (int(until / plan["dt"])) * plan["dt"])
+    out["duration"] = min(plan["duration"], until)
     return out
 
 
@@ -258,7 +262,9 @@ def main() -> None:
     ap.add_argument("--big-seeds", type=int, default=3, help="seeds for the generated 8 x 200 show (0 to skip)")
     ap.add_argument("--big-plan", metavar="FILE", help="plan.json of the generated show (else compiled here)")
     ap.add_argument("--agreement", type=int, default=3, metavar="N", help="seeds of sim vs real player (0 skips)")
-    ap.add_argument("--big-crop", type=float, default=150.0, metavar="S", help="play the generated show's first S s")
+    ap.add_argument(
+        "--big-crop", type=float, default=190.0, metavar="S", help="play the generated show up to its last barrier by S s"
+    )
     args = ap.parse_args()
 
     three = plan_document(ROOT / "examples" / "three_robots.py")
@@ -281,7 +287,7 @@ def main() -> None:
                 big = plan_document(show)
         big = crop(big, args.big_crop)
         print(done_criteria(big, args.big_seeds))
-        name = f"generated 8 x 200 show, its first {args.big_crop:.0f} s, stage plant, {args.big_seeds} seeds"
+        name = f"generated 8 x 200 show, its first {big['duration']:.0f} s, stage plant, {args.big_seeds} seeds"
         print(table(name, run_show(big, args.big_seeds, STAGE)))
 
 
