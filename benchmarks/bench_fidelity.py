@@ -263,7 +263,7 @@ def main() -> None:
     ap.add_argument("--big-plan", metavar="FILE", help="plan.json of the generated show (else compiled here)")
     ap.add_argument("--agreement", type=int, default=3, metavar="N", help="seeds of sim vs real player (0 skips)")
     ap.add_argument(
-        "--big-crop", type=float, default=190.0, metavar="S", help="play the generated show up to its last barrier by S s"
+        "--big-crop", type=float, default=190.0, metavar="S", help="play the generated show to its last barrier by S s"
     )
     args = ap.parse_args()
 
