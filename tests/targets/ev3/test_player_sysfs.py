@@ -160,3 +160,32 @@ def test_bad_table_is_one_sentence(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, str(out / "ccr_player.py"), str(table)], capture_output=True, text=True,
                           timeout=30, check=False)
     assert proc.returncode == 2 and "not valid JSON" in proc.stderr and proc.stderr.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_player_through_barriers_on_its_own(tmp_path: Path) -> None:
+    # Robot A of the duet alone on a bench: it waits at each barrier until the planned release,
+    # then goes on; every stop still ends on its mark.
+    from tests.targets.shows import DUET
+
+    plan = plan_of(DUET)
+    proc, harness, log = _start(plan, tmp_path, ENCODER_VISIBLE)
+    code, err = _finish(proc, harness, timeout=plan["duration"] * 2 + 30)
+    assert code == 0, err
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    t0 = records[0]["t"]
+    segments = plan["robots"][0]["segments"]
+    settled = [(r["t"], r["settled"]) for r in records if r["settled"] is not None]
+    assert [s for _t, s in settled] == list(range(len(segments)))
+    for when, index in settled:
+        x, y, heading = pose_at(harness.trace, when)
+        want = segments[index]["end_pose"]
+        assert math.hypot(x - want["x"], y - want["y"]) <= 0.01, (index, x, y, want)
+        assert heading_error(heading, want["heading"]) <= 1.0, (index, heading, want)
+    # Never released before the plan says.
+    waits = [r for r in records if r["mode"] == "wait"]
+    assert waits
+    for bar in plan["barriers"]:
+        if "A" in bar["robots"]:
+            after = [r for r in records if r["tau"] >= bar["t"] - 1e-6]
+            assert after and after[0]["t"] - t0 >= bar["t"] - 0.05
