@@ -96,6 +96,13 @@ def _parser() -> argparse.ArgumentParser:
     from ccr.targets.web import command as view_command
 
     view_command.add_parser(sub)
+    from ccr.targets.ev3 import command as ev3_command
+
+    ev3_command.add_parser(sub)
+    from ccr.targets.sim import command as sim_command
+
+    sim_command.add_parser(sub)
+    ev3_command.add_calibrate_parser(sub)
     return parser
 
 
