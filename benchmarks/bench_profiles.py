@@ -167,7 +167,8 @@ def _fits_ahead(
     floor = np.minimum.accumulate(speed, axis=1)
     at = np.interp(near, grid, u, left=0.0, right=0.0)
     fits &= (at >= floor - 1e-12) | (floor <= 0.0)
-    return np.all(fits, axis=1)
+    ok: FloatArray = np.all(fits, axis=1)
+    return ok
 
 
 def jerk_bound(

@@ -40,7 +40,8 @@ COARSE_TOL = {"heading": 1.0001e-4, "omega": 1.0001e-4, "wheel_left": 1.0001e-3,
 
 def compiled_plan() -> dict[str, Any]:
     """The golden script's plan as outside tools read it (through the text writer)."""
-    return json.loads(compile_file(SCRIPT).plan.dumps())
+    doc: dict[str, Any] = json.loads(compile_file(SCRIPT).plan.dumps())
+    return doc
 
 
 def pretty(doc: Any, indent: int = 0) -> str:

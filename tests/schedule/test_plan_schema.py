@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -127,7 +128,7 @@ def test_schema_is_not_vacuous(validator: Any) -> None:
     """Mutations that break the contract are rejected (the schema constrains what it says)."""
     good = plan_of(EXAMPLES[0])
     assert not _errors(validator, good)
-    mutations = {
+    mutations: dict[str, Callable[[dict[str, Any]], object]] = {
         "wrong format": lambda d: d.__setitem__("format", "other"),
         "future version": lambda d: d.__setitem__("version", 2),
         "unknown key": lambda d: d.__setitem__("extra", 1),

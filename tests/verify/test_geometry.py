@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccr.ir import Scene
+from ccr.diagnostics import Diagnostic
+from ccr.ir import FloatArray, Scene
 from ccr.ir.robot_types import EV3, HUMAN
 from ccr.schedule import Plan
 from ccr.verify.footprint import footprint_corners, rect_signed_distance
@@ -21,7 +23,7 @@ DT = 0.02
 T_TOL = 1e-4
 
 
-def _only(diags, code):  # type: ignore[no-untyped-def]
+def _only(diags: Sequence[Diagnostic], code: str) -> list[Diagnostic]:
     return [d for d in diags if d.code == code]
 
 
@@ -167,7 +169,9 @@ def test_distance_matches_fcl() -> None:
 # --- Property: agrees with a dense brute-force check ---------------------------------------
 
 
-def _brute_corners(x, y, h, length, width, offset):  # type: ignore[no-untyped-def]
+def _brute_corners(
+    x: FloatArray, y: FloatArray, h: FloatArray, length: float, width: float, offset: float
+) -> FloatArray:
     """Independent corner computation for the brute force (compass headings)."""
     r = np.radians(h)
     f = np.stack([np.sin(r), np.cos(r)], -1)
@@ -178,7 +182,7 @@ def _brute_corners(x, y, h, length, width, offset):  # type: ignore[no-untyped-d
     return np.stack(out, 1)
 
 
-def _brute_penetration(ca, cb):  # type: ignore[no-untyped-def]
+def _brute_penetration(ca: FloatArray, cb: FloatArray) -> FloatArray:
     """SAT: the smallest projection overlap over the four edge normals (> 0 iff overlapping)."""
     depth = np.full(ca.shape[0], np.inf)
     for c in (ca, cb):

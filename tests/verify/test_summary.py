@@ -6,11 +6,12 @@ import pytest
 
 from ccr.diagnostics import error, warning
 from ccr.ir.robot_types import HUMAN
+from ccr.schedule import Plan
 from ccr.verify.summary import barrier_waits, format_summary
 from tests.verify.plan_builder import barrier, make_plan, robot
 
 
-def _plan():  # type: ignore[no-untyped-def]
+def _plan() -> Plan:
     a = robot("Nille", (0.0, 1.0, 0.0), [("move", 0.9, 0.3), ("wait", 2.0)])
     b = robot("Frederik", (1.0, 1.0, 0.0), [("move", 1.65, 0.3)])
     h = robot("Mette", (-1.0, 1.0, 0.0), [("wait", 5.5)], rtype=HUMAN)

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from ccr.diagnostics import SrcLoc
-from ccr.schedule import Plan
+from ccr.schedule import Plan, PlannedBarrier
 
 #: What every annotation starts with (after two spaces): a stopwatch, unlikely in a user's comment.
 MARK = "# ⏱ "
@@ -56,6 +56,25 @@ class LineTiming:
     releases: list[Release] = field(default_factory=list)
 
 
+class _CallSpans:
+    """What each user-function call produced: its line, the times it covers and its robots."""
+
+    def __init__(self, here: Callable[[str], bool]) -> None:
+        self.here = here
+        self.calls: dict[int, tuple[int, list[float], set[str]]] = {}
+
+    def credit(self, src: SrcLoc, times: tuple[float, float], robots: tuple[str, ...], own_line: int | None) -> None:
+        for site in src.callers:
+            # A comprehension or lambda on the instruction's own line is a call from that line
+            # into itself: the instruction's run already says it. Recursion calls from one line
+            # several times, each its own call with its own span.
+            if not self.here(site.file) or site.line == own_line:
+                continue
+            _, bounds, names = self.calls.setdefault(site.call, (site.line, [], set()))
+            bounds.extend(times)
+            names.update(robots)
+
+
 def line_timings(plan: Plan, file: str) -> dict[int, LineTiming]:
     """Per line of ``file`` (1-based): the runs of its instructions, calls and synchronizes.
 
@@ -64,19 +83,7 @@ def line_timings(plan: Plan, file: str) -> dict[int, LineTiming]:
     """
     here = _same_file(file)
     timings: dict[int, LineTiming] = defaultdict(LineTiming)
-    calls: dict[int, tuple[int, list[float], set[str]]] = {}
-
-    def credit_callers(src: SrcLoc, times: tuple[float, float], robots: tuple[str, ...], own_line: int | None) -> None:
-        for site in src.callers:
-            # A comprehension or lambda on the instruction's own line is a call from that line
-            # into itself: the instruction's run already says it. Recursion calls from one line
-            # several times, each its own call with its own span.
-            if not here(site.file) or site.line == own_line:
-                continue
-            _, bounds, names = calls.setdefault(site.call, (site.line, [], set()))
-            bounds.extend(times)
-            names.update(robots)
-
+    calls = _CallSpans(here)
     for rp in plan.robots:
         for ps in rp.segments:
             src = ps.segment.src
@@ -85,22 +92,26 @@ def line_timings(plan: Plan, file: str) -> dict[int, LineTiming]:
             own = src.line if here(src.file) else None
             if own is not None:
                 timings[own].spans.append(Span(ps.t_start, ps.t_end, (rp.name,)))
-            credit_callers(src, (ps.t_start, ps.t_end), (rp.name,), own)
+            calls.credit(src, (ps.t_start, ps.t_end), (rp.name,), own)
     for pb in plan.barriers:
-        src = pb.barrier.src
-        if src is None:
-            continue
-        own = src.line if here(src.file) else None
-        if own is not None:
-            waits = tuple((name, pb.t - t) for name, t in pb.arrivals if pb.t - t >= MIN_WAIT)
-            timings[own].releases.append(Release(pb.t, waits))
-        credit_callers(src, (pb.t, pb.t), pb.barrier.robots, own)
-    for line, bounds, names in calls.values():
+        _add_release(timings, calls, pb)
+    for line, bounds, names in calls.calls.values():
         timings[line].spans.append(Span(min(bounds), max(bounds), tuple(sorted(names))))
     for timing in timings.values():
         timing.spans.sort()
         timing.releases.sort()
     return dict(timings)
+
+
+def _add_release(timings: dict[int, LineTiming], calls: _CallSpans, pb: PlannedBarrier) -> None:
+    src = pb.barrier.src
+    if src is None:
+        return
+    own = src.line if calls.here(src.file) else None
+    if own is not None:
+        waits = tuple((name, pb.t - t) for name, t in pb.arrivals if pb.t - t >= MIN_WAIT)
+        timings[own].releases.append(Release(pb.t, waits))
+    calls.credit(src, (pb.t, pb.t), pb.barrier.robots, own)
 
 
 def format_timing(timing: LineTiming) -> str:

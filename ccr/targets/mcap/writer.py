@@ -122,7 +122,7 @@ def mcap_bytes(show: Show, start_ns: int = 0) -> bytes:
         channel = channel_ids[m.topic]
         writer.add_message(channel, log_time=m.ns, data=data, publish_time=m.ns, sequence=sequence[m.topic])
         sequence[m.topic] += 1
-    writer.finish()
+    writer.finish()  # type: ignore[no-untyped-call]  # mcap's Writer.finish has no annotations
     return buffer.getvalue()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -21,7 +22,7 @@ def plans() -> dict[str, dict[str, object]]:
 
 
 @pytest.mark.parametrize(("left", "right", "track"), [(0.02, -0.01, 0.03), (-0.015, 0.0, -0.025)])
-def test_recovers_planted_wheels_and_track(plans: dict, left: float, right: float, track: float) -> None:
+def test_recovers_planted_wheels_and_track(plans: dict[str, Any], left: float, right: float, track: float) -> None:
     plant = replace(IDEAL, wheel_error_left=left, wheel_error_right=right, track_error=track, motor_lag=0.05,
                     latency=0.02, speed_noise=2.0)
     measured = measure(plans, plant, seed=3, repeats=1)
@@ -32,7 +33,7 @@ def test_recovers_planted_wheels_and_track(plans: dict, left: float, right: floa
     assert result["track_width"] == pytest.approx(truth.track, rel=3e-3)
 
 
-def test_calibrate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str], plans: dict) -> None:
+def test_calibrate_command(tmp_path: Path, capsys: pytest.CaptureFixture[str], plans: dict[str, Any]) -> None:
     assert main(["calibrate", "ev3", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "cw" / "Bot.json").exists() and (tmp_path / "umbmark_straight.py").exists()
     assert "--measurements" in capsys.readouterr().out

@@ -56,7 +56,8 @@ def page(browser: Any, viewer: Viewer) -> Iterator[Any]:
 
 
 def _plan_doc(script: Path) -> dict[str, Any]:
-    return json.loads(compile_file(script, cache_dir=script.parent / "out" / ".ccr-cache").plan.dumps())
+    doc: dict[str, Any] = json.loads(compile_file(script, cache_dir=script.parent / "out" / ".ccr-cache").plan.dumps())
+    return doc
 
 
 def _angle(a: float, b: float) -> float:
