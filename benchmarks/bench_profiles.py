@@ -33,6 +33,8 @@ from ccr.ir.robot_types import EV3
 from ccr.optimize.paths import sigma_max
 from ccr.optimize.profiles import profile_segment
 
+BoolArray = np.ndarray[tuple[int, ...], np.dtype[np.bool_]]
+
 
 def random_path(rng: np.random.Generator, rtype: RobotType) -> Path:
     """2-6 pieces: arcs/lines and clothoids joining them, curvature continuous."""
@@ -137,7 +139,7 @@ def _fits_ahead(
     jerk: float,
     frac: FloatArray,
     vtop: float,
-) -> FloatArray:
+) -> BoolArray:
     """Whether some profile at speed w at ``pos`` with a(pos) in [a_lo, a_hi] can stay under u ahead.
 
     Ahead of pos the speed is at least v_lo(tau) (acceleration falling at full jerk from a_lo,
@@ -167,7 +169,7 @@ def _fits_ahead(
     floor = np.minimum.accumulate(speed, axis=1)
     at = np.interp(near, grid, u, left=0.0, right=0.0)
     fits &= (at >= floor - 1e-12) | (floor <= 0.0)
-    return np.all(fits, axis=1)
+    return np.asarray(np.all(fits, axis=1), dtype=np.bool_)
 
 
 def jerk_bound(

@@ -63,7 +63,7 @@ def _is_driver(module: str) -> bool:
 MODULES = sorted(PACKAGE.rglob("*.py"))
 
 
-@pytest.mark.parametrize("path", MODULES, ids=lambda p: _module_name(p))
+@pytest.mark.parametrize("path", MODULES, ids=_module_name)
 def test_imports_flow_one_way(path: Path) -> None:
     module = _module_name(path)
     if _is_driver(module):
