@@ -41,7 +41,7 @@ StartMode = Literal["normal", "hard", "carry"]
 EndMode = Literal["normal", "hard", "handover"]
 IntervalKind = Literal["rise", "fall", "hold", "jump"]
 
-_KIND_OF = {"+": "rise", "-": "fall"}
+_KIND_OF: dict[str, IntervalKind] = {"+": "rise", "-": "fall"}
 
 
 def normalize_control(raw: object) -> str:
@@ -79,16 +79,38 @@ class ControlPlan:
     start: StartMode
     end: EndMode
     intervals: tuple[IntervalKind, ...]
+    #: The level before the first interval: 0 for a whole string; for a share of one (a gear
+    #: phase, see :meth:`split`) where that share starts on the whole string's ladder.
+    first_level: int = 0
+    #: The whole string's highest level, for a share of one (``None``: this string's own).
+    peak_level: int | None = None
 
     @property
     def levels(self) -> tuple[int, ...]:
-        """The level after each interval (0 = the move's standard speed)."""
+        """The level after each interval (the level before the first is :attr:`first_level`)."""
         out: list[int] = []
-        level = 0
+        level = self.first_level
         for kind in self.intervals:
             level += 1 if kind == "rise" else -1 if kind == "fall" else 0
             out.append(level)
         return tuple(out)
+
+    @property
+    def ladder(self) -> tuple[int, ...]:
+        """The level before the first interval and after each one."""
+        return (self.first_level, *self.levels)
+
+    @property
+    def peak(self) -> int:
+        """The string's highest level: the one that drives at the move's ``maxSpeed``."""
+        return max(self.ladder) if self.peak_level is None else self.peak_level
+
+    def speeds(self, max_speed: float) -> tuple[float, ...]:
+        """The speed (m/s) of every level of :attr:`ladder` for a move whose ``maxSpeed`` is
+        ``max_speed``: the highest level drives at ``max_speed``, each level below it
+        :data:`SPEED_STEP` times slower, so no level is ever above ``max_speed``."""
+        peak = self.peak
+        return tuple(max_speed * SPEED_STEP ** (level - peak) for level in self.ladder)
 
     @property
     def shapeless(self) -> bool:
@@ -104,7 +126,8 @@ class ControlPlan:
 
         A path with cusps stops between phases; each phase gets a contiguous part of the string
         (largest-remainder rounding), the start behaviour goes to the first phase, the end
-        behaviour to the last, and the ends at a cusp are normal.
+        behaviour to the last, and the ends at a cusp are normal.  Each share keeps its place on
+        the whole string's ladder of levels, so its speeds are those of the whole string.
         """
         if len(lengths) <= 1:
             return [self]
@@ -118,10 +141,12 @@ class ControlPlan:
             counts[i] += 1
         plans: list[ControlPlan] = []
         pos = 0
+        ladder = self.ladder
         for i, count in enumerate(counts):
             start: StartMode = self.start if i == 0 else "normal"
             end: EndMode = self.end if i == len(counts) - 1 else "normal"
-            plans.append(ControlPlan(self.text, start, end, self.intervals[pos : pos + count]))
+            share = self.intervals[pos : pos + count]
+            plans.append(ControlPlan(self.text, start, end, share, ladder[pos], self.peak))
             pos += count
         return plans
 
@@ -143,7 +168,7 @@ def parse_control(control: str | None) -> ControlPlan:
         if c == "!" and 0 < i < n - 1:
             kinds.append("jump")
         else:
-            kinds.append(_KIND_OF.get(c, "hold"))  # type: ignore[arg-type]
+            kinds.append(_KIND_OF.get(c, "hold"))
     start: StartMode = "hard" if text[0] == "!" else "carry" if text[0] == "=" else "normal"
     end: EndMode = "hard" if text[-1] == "!" else "handover" if text[-1] == "=" else "normal"
     return ControlPlan(text, start, end, tuple(kinds))

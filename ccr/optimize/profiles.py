@@ -28,11 +28,11 @@ from dataclasses import dataclass, field
 
 from ccr.defaults import CONTROL_PERIOD
 from ccr.diagnostics import Diagnostic, warning
-from ccr.ir import SPEED_STEP, ControlPlan, Path, Profile, RobotType, Segment
+from ccr.ir import ControlPlan, Path, Profile, RobotType, Segment
 from ccr.optimize.jerk import TINY, JerkPiece, duration_of, reachable_within
 from ccr.optimize.limits import Phase, gear_phases, joint_speed_limit, wheel_speed_limit
 from ccr.optimize.optimal import Bounds, optimal_phase
-from ccr.optimize.shaped import shaped_phase
+from ccr.optimize.shaped import Shape, shaped_phase
 
 __all__ = ["SegmentProfile", "joint_speed_limit", "profile_chain", "profile_segment", "wheel_speed_limit"]
 
@@ -42,14 +42,16 @@ class SegmentProfile:
     """A segment's profile together with where its control-string intervals lie in time.
 
     ``intervals`` holds ``(t_begin, t_end, kind)`` per character of the control string, in the
-    profile's own time; ``scale`` is the factor by which the string's speeds were lowered to fit
-    the path (1 when they fit).
+    profile's own time (they partition each shaped gear phase's time); ``ramps`` the start and
+    end ramps ``(t_begin, t_end)`` of every shaped phase, in order; ``scale`` is the factor by
+    which the string's speeds were lowered to fit the path (1 when they fit).
     """
 
     profile: Profile
     diagnostics: tuple[Diagnostic, ...] = field(default=())
     intervals: tuple[tuple[float, float, str], ...] = field(default=())
     scale: float = 1.0
+    ramps: tuple[tuple[float, float], ...] = field(default=())
 
 
 @dataclass(slots=True)
@@ -58,13 +60,16 @@ class _Segment:
 
     pieces: list[JerkPiece] = field(default_factory=list)
     intervals: list[tuple[float, float, str]] = field(default_factory=list)
+    ramps: list[tuple[float, float]] = field(default_factory=list)
     scale: float = 1.0
     clamped: bool = False
 
-    def add_phase(self, pieces: Sequence[JerkPiece], intervals: Sequence[tuple[float, float, str]] = ()) -> None:
-        """Append one phase's pieces (and intervals in its own time)."""
+    def add_phase(self, pieces: Sequence[JerkPiece], shape: Shape | None = None) -> None:
+        """Append one phase's pieces (and its shape's intervals and ramps, in its own time)."""
         t_offset = duration_of(self.pieces)
-        self.intervals.extend((t_offset + a, t_offset + b, k) for a, b, k in intervals)
+        if shape is not None:
+            self.intervals.extend((t_offset + a, t_offset + b, k) for a, b, k in shape.intervals)
+            self.ramps.extend((t_offset + a, t_offset + b) for a, b in shape.ramps)
         self.pieces.extend(p for p in pieces if p[0] > TINY)
 
 
@@ -91,7 +96,7 @@ def _profile_phase(
         acc.add_phase(optimal_phase(phase, speed.max_speed, v0, v1, Bounds(a_start, a_norm, d_norm, d_norm, jerk))[0])
         return
     acc.scale = min(acc.scale, scale)
-    acc.add_phase(shape.pieces, shape.intervals)
+    acc.add_phase(shape.pieces, shape)
 
 
 def _string_warnings(segment: Segment, path: Path, phases: Sequence[Phase], acc: _Segment) -> list[Diagnostic]:
@@ -147,7 +152,7 @@ def profile_segment(
         _profile_phase(acc, segment, sub, phase, v0, v1, rtype.max_jerk)
     profile = Profile.from_jerks(acc.pieces, start_speed, path.length)
     diagnostics = _string_warnings(segment, path, phases, acc)
-    return SegmentProfile(profile, tuple(diagnostics), tuple(acc.intervals), acc.scale)
+    return SegmentProfile(profile, tuple(diagnostics), tuple(acc.intervals), acc.scale, tuple(acc.ramps))
 
 
 def _end_state(path: Path) -> tuple[float, int]:
@@ -166,9 +171,8 @@ def _start_state(path: Path) -> tuple[float, int]:
     return 0.0, 1
 
 
-def _handover_speed(path_before: Path, after: Segment, path_after: Path, rtype: RobotType) -> float:
-    """The highest speed (m/s, > 0) at which a move along ``path_before`` may hand over to
-    ``after`` with ``=``."""
+def _handover_speed(before: Segment, path_before: Path, after: Segment, path_after: Path, rtype: RobotType) -> float:
+    """The highest speed (m/s, > 0) at which ``before`` may hand over to ``after`` with ``=``."""
     k0, g0 = _end_state(path_before)
     k1, g1 = _start_state(path_after)
     if g0 != g1:
@@ -179,9 +183,8 @@ def _handover_speed(path_before: Path, after: Segment, path_after: Path, rtype: 
         joint_speed_limit(rtype, k0, k1),
     )
     nxt = gear_phases(path_after, rtype)[0]
-    # A shapeless next move holds at most its own maxSpeed; a shaped one may carry any level.
-    cruise = after.speed.max_speed if after.control.shapeless else math.inf
-    cap = min(cap, cruise, nxt.top)
+    # maxSpeed is a maximum on both sides of the joint, shaped or not.
+    cap = min(cap, before.speed.max_speed, after.speed.max_speed, nxt.top)
     # The next move must still be able to stop within its first phase at its own deceleration.
     decel = min(after.speed.deceleration, nxt.accel)
     stop = reachable_within(0.0, 0.5 * nxt.length, decel, rtype.max_jerk)
@@ -206,7 +209,7 @@ def _slow_joint(
     if not math.isfinite(cap) or v_out <= 0.0 or v_out < cap * (1.0 - 1e-9):
         return None
     plan = before.control
-    requested = before.speed.max_speed * SPEED_STEP ** (plan.levels[-1] if plan.levels else 0)
+    requested = plan.speeds(before.speed.max_speed)[-1]
     requested = min(requested, wheel_speed_limit(rtype, k0), wheel_speed_limit(rtype, k1))
     if v_out >= SLOW_JOINT * requested:
         return None
@@ -252,7 +255,7 @@ def profile_chain(
         if plan.end == "handover" and i + 1 < len(segments) and not stops_after[i]:
             nxt, nxt_path = segments[i + 1], paths[i + 1]
             if nxt_path is not None and not nxt.is_wait and nxt_path.length > 0.0 and nxt.control.start == "carry":
-                v_out = _handover_speed(path, nxt, nxt_path, rtype)
+                v_out = _handover_speed(seg, path, nxt, nxt_path, rtype)
                 slow = _slow_joint(seg, path, nxt, nxt_path, rtype, v_out)
                 if slow is not None:
                     diagnostics.append(slow)

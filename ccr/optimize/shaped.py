@@ -8,23 +8,174 @@ path exactly and each level clamped by the limit where it is driven.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from ccr.ir import SPEED_STEP, ControlPlan
-from ccr.optimize.jerk import JerkPiece, Track, min_transition_time, positions, transition
+from ccr.ir import ControlPlan
+from ccr.optimize.jerk import JerkPiece, Track, duration_of, min_transition_time, positions, transition
 from ccr.optimize.limits import Phase
 
 #: Rounds of clamping a shaped move's levels to the limit where they are driven.
 _LEVEL_ROUNDS = 30
 
 
+Interval = tuple[float, float, str]
+
+
 @dataclass(frozen=True, slots=True)
-class _Shape:
+class _Window:
+    """Where the speed follows the string within one interval: the interval less the part a
+    ramp covers.  ``first`` and ``last`` index the levels it goes between; a ramp that covers
+    whole intervals hands their change of level to the first (last) window it leaves, so
+    ``last - first`` may exceed 1 there.  A jump dips only in a window of its own interval."""
+
+    begin: float
+    end: float
+    first: int
+    last: int
+    jump: bool
+
+    @property
+    def length(self) -> float:
+        return self.end - self.begin
+
+
+@dataclass(frozen=True, slots=True)
+class Shape:
+    """A phase shaped by its string: the pieces, the string's intervals ``(t_begin, t_end,
+    kind)`` (they partition the phase's time), the two ramps ``(t_begin, t_end)`` and the speed
+    the phase ends with."""
+
     pieces: list[JerkPiece]
-    intervals: list[tuple[float, float, str]]
+    intervals: list[Interval]
+    windows: list[_Window]
+    ramps: tuple[tuple[float, float], tuple[float, float]]
     end_speed: float
+
+
+@dataclass(frozen=True, slots=True)
+class _Ramps:
+    """The start and end ramps of a shape at fixed levels: their pieces, durations, distances."""
+
+    start: list[JerkPiece]
+    end: list[JerkPiece]
+    t_start: float
+    t_end: float
+    distance: float
+    end_speed: float
+
+
+def _ramps(
+    plan: ControlPlan, u: Sequence[float], v0: float, v1: float, accel: tuple[float, float, float], jerk: float
+) -> _Ramps:
+    """The start ramp from v0 to the first level and the end ramp from the last level to the end
+    speed (a standstill, or the hand-over speed), at the normal or (with ``!``) physical bound."""
+    a_norm, d_norm, a_phys = accel
+    a_start = a_phys if plan.start == "hard" else (a_norm if u[0] >= v0 else d_norm)
+    end_speed = min(v1, u[-1]) if plan.end == "handover" else 0.0
+    d_end = a_phys if plan.end == "hard" else d_norm
+    start = transition(v0, u[0], a_start, jerk)
+    end = transition(u[-1], end_speed, d_end, jerk)
+    t_start, t_end = duration_of(start), duration_of(end)
+    distance = t_start * (v0 + u[0]) / 2.0 + t_end * (u[-1] + end_speed) / 2.0
+    return _Ramps(start, end, t_start, t_end, distance, end_speed)
+
+
+def _covered(n: int, tau: float, ramps: _Ramps) -> tuple[int, int]:
+    """The first and last interval (1-based) with time outside the ramps at interval length tau."""
+    m = math.floor(ramps.t_start / tau) + 1 if tau > 0.0 else n
+    k = n - math.floor(ramps.t_end / tau) if tau > 0.0 else 1
+    return min(m, n), max(k, 1)
+
+
+def _windows(
+    plan: ControlPlan, u: Sequence[float], tau: float, ramps: _Ramps, covered: tuple[int, int]
+) -> list[_Window]:
+    """The windows of intervals ``covered[0]..covered[1]`` at interval length tau."""
+    n = len(plan.intervals)
+    m, k = covered
+    out: list[_Window] = []
+    for i in range(m, k + 1):
+        begin = ramps.t_start if i == m else (i - 1) * tau
+        end = n * tau - ramps.t_end if i == k else i * tau
+        first = 0 if i == m else i - 1
+        last = n if i == k else i
+        jump = plan.intervals[i - 1] == "jump" and u[first] == u[last]
+        out.append(_Window(begin, end, first, last, jump))
+    return out
+
+
+def _span(i: int, covered: tuple[int, int], n: int, ramps: _Ramps) -> tuple[float, float]:
+    """Window i's length as ``alpha * tau + beta``."""
+    m, k = covered
+    if m == k:
+        return float(n), -ramps.t_start - ramps.t_end
+    if i == m:
+        return float(m), -ramps.t_start
+    if i == k:
+        return float(n - k + 1), -ramps.t_end
+    return 1.0, 0.0
+
+
+def _dip(speed: float, a_phys: float, jerk: float) -> float:
+    """Duration (s) of a jump's dip: the hardest stop from ``speed`` and the hardest start back."""
+    return 2.0 * min_transition_time(speed, a_phys, jerk)
+
+
+def _feasible(windows: Sequence[_Window], u: Sequence[float], a_phys: float, jerk: float) -> bool:
+    """Whether every window is long enough for its change of speed (or its dip)."""
+    for w in windows:
+        need = _dip(u[w.first], a_phys, jerk) if w.jump else min_transition_time(u[w.last] - u[w.first], a_phys, jerk)
+        if w.length < need - 1e-12 or w.length < 0.0:
+            return False
+    return True
+
+
+def _regimes(n: int, ramps: _Ramps) -> list[tuple[float, float]]:
+    """Ranges (lo, hi) of the interval length in which the same intervals are covered, longest
+    first: the breakpoints are where a ramp ends exactly on an interval boundary."""
+    lowest = (ramps.t_start + ramps.t_end) / n
+    points = {t / j for t in (ramps.t_start, ramps.t_end) if t > 0.0 for j in range(1, n + 1)}
+    cuts = sorted((p for p in points if p > lowest), reverse=True)
+    bounds = [math.inf, *cuts, lowest]
+    return [(lo, hi) for hi, lo in itertools.pairwise(bounds)]
+
+
+def _solve_tau(
+    plan: ControlPlan, u: Sequence[float], length: float, ramps: _Ramps, a_phys: float, jerk: float
+) -> tuple[float, list[_Window]] | None:
+    """The interval length at which the shape covers ``length`` exactly, and its windows.
+
+    Within one regime the distance is linear in tau; the longest tau that fits is taken (the
+    one that leaves the most of the string outside the ramps).
+    """
+    n = len(plan.intervals)
+    for lo, hi in _regimes(n, ramps):
+        probe = 2.0 * lo + 1.0 if math.isinf(hi) else 0.5 * (lo + hi)
+        covered = _covered(n, probe, ramps)
+        if covered[0] > covered[1]:
+            continue
+        fixed, per_tau = ramps.distance, 0.0
+        for i, w in zip(range(covered[0], covered[1] + 1), _windows(plan, u, probe, ramps, covered), strict=True):
+            alpha, beta = _span(i, covered, n, ramps)
+            mean = (u[w.first] + u[w.last]) / 2.0
+            per_tau += alpha * mean
+            fixed += beta * mean
+            if w.jump:
+                # The dip covers half the distance of holding for its time.
+                fixed -= _dip(u[w.first], a_phys, jerk) * u[w.first] / 2.0
+        if per_tau <= 0.0:
+            continue
+        tau = (length - fixed) / per_tau
+        if not (lo * (1.0 - 1e-12) <= tau <= hi * (1.0 + 1e-12)) or tau <= 0.0:
+            continue
+        tau = min(max(tau, lo), hi)
+        windows = _windows(plan, u, tau, ramps, covered)
+        if _feasible(windows, u, a_phys, jerk):
+            return tau, windows
+    return None
 
 
 def _shape(
@@ -36,63 +187,42 @@ def _shape(
     v1: float,
     accel: tuple[float, float, float],
     jerk: float,
-) -> _Shape | None:
+) -> Shape | None:
     """The shaped pieces at speed ``scale`` (None if the string does not fit the path).
 
     ``levels`` are the speeds before the first interval and after each one; ``accel`` is
-    (normal acceleration, normal deceleration, physical bound).
+    (normal acceleration, normal deceleration, physical bound).  The n intervals partition the
+    whole phase: the start ramp lies at the beginning of the first, the end ramp at the end of
+    the last, and the string's changes of speed fill the rest of their intervals.
     """
-    a_norm, d_norm, a_phys = accel
+    a_phys = accel[2]
     u = [scale * x for x in levels]
-    a_start = a_phys if plan.start == "hard" else (a_norm if u[0] >= v0 else d_norm)
-    end_speed = min(v1, u[-1]) if plan.end == "handover" else 0.0
-    d_end = a_phys if plan.end == "hard" else d_norm
-    start = transition(v0, u[0], a_start, jerk)
-    end = transition(u[-1], end_speed, d_end, jerk)
-    t_start = math.fsum(d for d, _ in start)
-    t_end = math.fsum(d for d, _ in end)
-    fixed = t_start * (v0 + u[0]) / 2.0 + t_end * (u[-1] + end_speed) / 2.0
-    per_tau = 0.0
-    tau_min = 0.0
-    dips: list[float] = []
-    for i, kind in enumerate(plan.intervals):
-        ua, ub = u[i], u[i + 1]
-        per_tau += (ua + ub) / 2.0
-        if kind in ("rise", "fall"):
-            tau_min = max(tau_min, min_transition_time(ub - ua, a_phys, jerk))
-        elif kind == "jump":
-            t_dip = 2.0 * min_transition_time(ua, a_phys, jerk)
-            dips.append(t_dip)
-            tau_min = max(tau_min, t_dip)
-            # The dip covers half the distance of holding for its time.
-            fixed -= t_dip * ua / 2.0
-    if per_tau <= 0.0:
+    ramps = _ramps(plan, u, v0, v1, accel, jerk)
+    solved = _solve_tau(plan, u, length, ramps, a_phys, jerk)
+    if solved is None:
         return None
-    tau = (length - fixed) / per_tau
-    if tau < tau_min - 1e-12 or tau <= 0.0:
-        return None
-    tau = max(tau, tau_min)
+    tau, windows = solved
     track = Track()
-    track.extend(start)
-    intervals: list[tuple[float, float, str]] = []
-    t = t_start
-    for i, kind in enumerate(plan.intervals):
-        ua, ub = u[i], u[i + 1]
-        if kind in ("rise", "fall"):
-            track.extend(transition(ua, ub, a_phys, jerk, tau))
-        elif kind == "jump":
-            t_dip = 2.0 * min_transition_time(ua, a_phys, jerk)
-            side = (tau - t_dip) / 2.0
+    track.extend(ramps.start)
+    for w in windows:
+        ua, ub = u[w.first], u[w.last]
+        if w.jump:
+            side = (w.length - _dip(ua, a_phys, jerk)) / 2.0
             track.add(side, 0.0)
             track.extend(transition(ua, 0.0, a_phys, jerk))
             track.extend(transition(0.0, ua, a_phys, jerk))
             track.add(side, 0.0)
+        elif abs(ub - ua) > 0.0:
+            track.extend(transition(ua, ub, a_phys, jerk, w.length))
         else:
-            track.add(tau, 0.0)
-        intervals.append((t, t + tau, kind))
-        t += tau
-    track.extend(end)
-    return _Shape(track.pieces, intervals, end_speed)
+            track.add(w.length, 0.0)
+    track.extend(ramps.end)
+    n = len(plan.intervals)
+    intervals: list[Interval] = [((i - 1) * tau, i * tau, str(kind)) for i, kind in enumerate(plan.intervals, start=1)]
+    t_total = n * tau
+    return Shape(
+        track.pieces, intervals, windows, ((0.0, ramps.t_start), (t_total - ramps.t_end, t_total)), ramps.end_speed
+    )
 
 
 def _consistent(plan: ControlPlan, levels: list[float]) -> list[float]:
@@ -118,6 +248,27 @@ def _consistent(plan: ControlPlan, levels: list[float]) -> list[float]:
     return u
 
 
+def _caps(
+    shape: Shape, windows_of: Sequence[tuple[float, float, int, int]], phase: Phase, v0: float, n: int
+) -> list[float]:
+    """The highest each level may be: the lowest limit where it is driven.
+
+    A window's fastest point is its higher end (both ends when it holds or jumps); the first
+    level is driven at the end of the start ramp, the last at the start of the end ramp.
+    """
+    (_, ramp_end), (stop_begin, _) = shape.ramps
+    times = sorted({ramp_end, stop_begin, *(t for w in windows_of for t in w[:2])})
+    at = dict(zip(times, positions(shape.pieces, v0, times), strict=True))
+    caps = [math.inf] * (n + 1)
+    caps[0] = phase.cap_over(0.0, at[ramp_end])
+    caps[n] = phase.cap_over(at[stop_begin], phase.length)
+    for begin, end, first, last in windows_of:
+        cap = phase.cap_over(at[begin], at[end])
+        caps[first] = min(caps[first], cap)
+        caps[last] = min(caps[last], cap)
+    return caps
+
+
 def _local_levels(
     plan: ControlPlan,
     phase: Phase,
@@ -126,34 +277,20 @@ def _local_levels(
     v1: float,
     accel: tuple[float, float, float],
     jerk: float,
-) -> tuple[_Shape, list[float]] | None:
+) -> tuple[Shape, list[float]] | None:
     """Levels clamped by the limit where each one is driven (None if they do not settle).
 
-    Each interval's top speed (its level for hold and jump, its end for a rise, its start for a
-    fall) must be within the lowest limit over the stretch the interval covers, the start
-    ramp's level within the limit over the ramp, the last level within the limit over the end
-    ramp.  Where the intervals lie depends on the levels (tau is solved for the path length),
-    so clamp, reshape and repeat; levels only drop, so this settles, and the result is checked.
+    Each window's top speed must be within the lowest limit over the stretch the window covers,
+    the first level within the limit over the start ramp, the last level within the limit over
+    the end ramp.  Where the intervals lie depends on the levels (tau is solved for the path
+    length), so clamp, reshape and repeat; levels only drop, so this settles.
     """
-    highest = phase.highest
-    levels = _consistent(plan, [min(w, highest) for w in wanted])
+    levels = _consistent(plan, [min(w, phase.highest) for w in wanted])
     for _ in range(_LEVEL_ROUNDS):
         shape = _shape(plan, phase.length, levels, 1.0, v0, v1, accel, jerk)
         if shape is None:
             return None
-        t0 = shape.intervals[0][0] if shape.intervals else 0.0
-        times = [t0, *(b for _a, b, _k in shape.intervals)]
-        at = positions(shape.pieces, v0, times)
-        caps = [math.inf] * len(levels)
-        caps[0] = phase.cap_over(0.0, at[0])
-        for i, kind in enumerate(plan.intervals):
-            cap = phase.cap_over(at[i], at[i + 1])
-            # The interval's fastest point: the end of a rise, the start of a fall, else both.
-            if kind != "fall":
-                caps[i + 1] = min(caps[i + 1], cap)
-            if kind != "rise":
-                caps[i] = min(caps[i], cap)
-        caps[-1] = min(caps[-1], phase.cap_over(at[-1], phase.length))
+        caps = _caps(shape, _driven(shape, levels), phase, v0, len(plan.intervals))
         new = _consistent(plan, [min(u, c) for u, c in zip(levels, caps, strict=True)])
         if all(abs(x - y) <= 1e-12 for x, y in zip(new, levels, strict=True)):
             return shape, levels
@@ -161,36 +298,50 @@ def _local_levels(
     return None
 
 
+def _driven(shape: Shape, levels: Sequence[float]) -> list[tuple[float, float, int, int]]:
+    """(t_begin, t_end, first, last) of each window: the level indices a cap applies to there,
+    the higher end only for a change of speed, both for a hold or a dip."""
+    out: list[tuple[float, float, int, int]] = []
+    for w in shape.windows:
+        ua, ub = levels[w.first], levels[w.last]
+        first = w.first if ua >= ub else w.last
+        last = w.last if ub >= ua else w.first
+        out.append((w.begin, w.end, first, last))
+    return out
+
+
 def shaped_phase(
     plan: ControlPlan,
     phase: Phase,
-    base: float,
+    max_speed: float,
     v0: float,
     v1: float,
     accel: tuple[float, float, float],
     jerk: float,
-) -> tuple[_Shape | None, float, bool]:
+) -> tuple[Shape | None, float, bool]:
     """Shape the phase by its plan; returns (shape, scale, whether levels were clamped).
 
-    Levels are clamped by the limit where they are driven (:func:`_local_levels`).  If that
-    does not settle, or the string does not fit the path at its speeds, every level is clamped
-    to the phase's lowest limit and the string is scaled down as a whole.
+    The string's highest level drives at ``max_speed`` (:meth:`ControlPlan.speeds`).  Levels
+    are clamped by the limit where they are driven (:func:`_local_levels`); a clamp counts when
+    it changes the string's shape (its levels were not all one speed).  If that does not
+    settle, or the string does not fit the path at its speeds, every level is clamped to the
+    phase's lowest limit and the string is scaled down as a whole.
     """
-    steps = (0, *plan.levels)
-    wanted = [base * SPEED_STEP**level for level in steps]
+    wanted = list(plan.speeds(max_speed))
+    shaped = len(set(wanted)) > 1
     local = _local_levels(plan, phase, wanted, v0, v1, accel, jerk)
     if local is not None:
         settled, settled_levels = local
-        clamped = any(u < w * (1.0 - 1e-9) and lv > 0 for u, w, lv in zip(settled_levels, wanted, steps, strict=True))
+        clamped = shaped and any(u < w * (1.0 - 1e-9) for u, w in zip(settled_levels, wanted, strict=True))
         return settled, 1.0, clamped
     top = phase.top
     levels = [min(w, top) for w in wanted]
-    clamped = any(w > top * (1.0 + 1e-9) and lv > 0 for w, lv in zip(wanted, steps, strict=True))
+    clamped = shaped and any(w > top * (1.0 + 1e-9) for w in wanted)
     shape = _shape(plan, phase.length, levels, 1.0, v0, v1, accel, jerk)
     if shape is not None:
         return shape, 1.0, clamped
     lo, hi = 0.0, 1.0
-    best: _Shape | None = None
+    best: Shape | None = None
     for _ in range(48):
         mid = 0.5 * (lo + hi)
         trial = _shape(plan, phase.length, levels, mid, v0, v1, accel, jerk)
@@ -199,6 +350,3 @@ def shaped_phase(
         else:
             lo, best = mid, trial
     return best, lo, clamped
-
-
-# --- segments and chains ---------------------------------------------------------------------

@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from ccr.defaults import CONTROL_PERIOD, PROFILE_STEP
 from ccr.ir import (
     SPEED_STEP,
+    FloatArray,
     Path,
     PathPiece,
     Pose,
@@ -32,6 +33,7 @@ from ccr.ir import (
     WaitSpec,
     parse_control,
 )
+from ccr.ir.motion import evaluate_pieces
 from ccr.ir.robot_types import EV3, HUMAN
 from ccr.optimize.paths import sigma_max
 from ccr.optimize.profiles import (
@@ -189,34 +191,113 @@ def test_deterministic(path: Path, speed: SpeedSettings, control: str | None) ->
 shaped = st.text(alphabet="+-_x!", min_size=1, max_size=12).filter(lambda c: any(ch in "+-" for ch in c[1:-1] or c))
 
 
+def _exact_speed(prof: Profile, t: FloatArray) -> FloatArray:
+    """The profile's exact speed at times ``t`` (from its pieces, not interpolated samples)."""
+    return evaluate_pieces(prof.pieces, prof.v0, t)[1]
+
+
 @PROPS
-@given(st.floats(1.0, 8.0), shaped, st.floats(0.3, 1.0))
+@given(st.floats(0.3, 8.0), shaped, st.floats(0.3, 1.0))
 def test_speed_follows_the_string(length: float, control: str, fraction: float) -> None:
+    """The n intervals partition the whole move; between the ramps each follows its character."""
     speed = SpeedSettings(fraction * EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
     res = profile_segment(_segment(control, speed), _line(length), EV3)
     prof = res.profile
     plan = parse_control(control)
     assert len(res.intervals) == len(plan.intervals)
-    top = wheel_speed_limit(EV3, 0.0)
-    for (t0, t1, kind), level_before, level_after in zip(
-        res.intervals, (0, *plan.levels[:-1]), plan.levels, strict=True
-    ):
-        inside = (prof.t >= t0) & (prof.t <= t1)
-        v0, v1 = (float(x) for x in prof.at(np.array([t0, t1]))[1])
-        vs = prof.v[inside]
-        if kind == "rise":
-            assert np.all(np.diff(vs) >= -V_TOL) and v1 >= v0 - V_TOL
-            if speed.max_speed * SPEED_STEP**level_after <= top and res.scale == 1.0:
-                assert v1 == pytest.approx(v0 * SPEED_STEP, abs=V_TOL)
-        elif kind == "fall":
-            assert np.all(np.diff(vs) <= V_TOL) and v1 <= v0 + V_TOL
-            if speed.max_speed * SPEED_STEP**level_before <= top and res.scale == 1.0:
-                assert v1 == pytest.approx(v0 / SPEED_STEP, abs=V_TOL)
-        elif kind == "hold":
-            assert np.ptp(vs) <= V_TOL if vs.size else True
-        else:  # a jump: down to a standstill and back to the same speed
-            assert v1 == pytest.approx(v0, abs=V_TOL)
-            assert vs.min() <= V_TOL
+    # The intervals are of equal time and cover the whole move, ramps included.
+    starts = np.array([t0 for t0, _, _ in res.intervals])
+    ends = np.array([t1 for _, t1, _ in res.intervals])
+    assert starts[0] == 0.0 and ends[-1] == pytest.approx(prof.duration, abs=1e-9)
+    assert np.allclose(starts[1:], ends[:-1], atol=1e-9)
+    assert np.allclose(ends - starts, prof.duration / len(plan.intervals), atol=1e-9)
+    (_, ramp_end), (stop_begin, _) = res.ramps
+    wanted = plan.speeds(speed.max_speed)
+    # On a line every level is within the wheel limit: none is clamped.
+    assert res.diagnostics == () or res.scale < 1.0
+    levels = [u * res.scale for u in wanted]
+    # The ramps reach the first level and leave the last one.
+    v_ramps = _exact_speed(prof, np.array([ramp_end, stop_begin]))
+    assert v_ramps[0] == pytest.approx(levels[0], abs=1e-9)
+    assert v_ramps[1] == pytest.approx(levels[-1], abs=1e-9)
+    n = len(plan.intervals)
+    body = [i for i, (t0, t1, _) in enumerate(res.intervals) if min(t1, stop_begin) > max(t0, ramp_end) + 1e-9]
+    for i in body:
+        t0, t1, kind = res.intervals[i]
+        # Where a ramp covers whole intervals, their change of level is made in the first (last)
+        # interval the ramp leaves uncovered.
+        first = 0 if i == body[0] else i
+        last = n if i == body[-1] else i + 1
+        vs = _exact_speed(prof, np.linspace(max(t0, ramp_end), min(t1, stop_begin), 101))
+        assert vs[0] == pytest.approx(levels[first], abs=1e-9)
+        # Every interval boundary between the ramps is at its level, on any length.
+        assert vs[-1] == pytest.approx(levels[last], abs=1e-9)
+        if (first, last) == (i, i + 1):
+            assert kind != "rise" or levels[last] >= levels[first]
+            assert kind != "fall" or levels[last] <= levels[first]
+        if kind == "jump" and levels[first] == levels[last]:
+            assert vs.min() <= 1e-9  # down to a standstill and back
+        elif levels[last] > levels[first]:
+            assert np.all(np.diff(vs) >= -1e-12)
+        elif levels[last] < levels[first]:
+            assert np.all(np.diff(vs) <= 1e-12)
+        else:
+            assert np.ptp(vs) <= 1e-9
+
+
+@pytest.mark.parametrize(("control", "short"), [("+_-", 0.5), ("!+-!", 0.5), ("++__++____----", 1.5)])
+def test_the_same_string_looks_the_same_on_any_length(control: str, short: float) -> None:
+    """Each character's level is reached at the same fraction of the move on a short move and
+    on a 6 m one."""
+    speed = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
+    plan = parse_control(control)
+    n = len(plan.intervals)
+    seen = []
+    for length in (short, 6.0):
+        res = profile_segment(_segment(control, speed), _line(length), EV3)
+        assert res.scale == 1.0
+        prof = res.profile
+        (_, ramp_end), (stop_begin, _) = res.ramps
+        # The start ramp ends inside the first interval and the end ramp begins inside the last.
+        assert 0.0 < ramp_end < prof.duration / n < stop_begin
+        at = _exact_speed(prof, np.arange(1, n) * prof.duration / n)
+        seen.append(at)
+        assert at == pytest.approx(plan.speeds(speed.max_speed)[1:-1], abs=1e-9)
+    assert seen[0] == pytest.approx(seen[1], abs=1e-9)
+
+
+@PROPS
+@given(paths(), speeds(), controls)
+def test_never_faster_than_max_speed(path: Path, speed: SpeedSettings, control: str | None) -> None:
+    """maxSpeed is a maximum: no string drives above it, on any path."""
+    prof = profile_segment(_segment(control, speed), path, EV3).profile
+    assert prof.v.max() <= speed.max_speed * (1 + REL) + ABS
+    assert np.all(_exact_speed(prof, np.linspace(0.0, prof.duration, 2001)) <= speed.max_speed * (1 + REL) + ABS)
+
+
+@PROPS
+@given(st.lists(st.tuples(paths(cusps=False), controls, st.floats(0.05, 1.0)), min_size=2, max_size=4))
+def test_chains_never_faster_than_max_speed(items: list[tuple[Path, str | None, float]]) -> None:
+    """Nor does a hand-over carry a speed into a move above that move's maxSpeed."""
+    paths_ = [p for p, _, _ in items]
+    segs = [
+        _segment(c, SpeedSettings(f * EV3.max_speed, EV3.std_acceleration, EV3.std_deceleration), i)
+        for i, (_, c, f) in enumerate(items)
+    ]
+    profs, _ = profile_chain(segs, paths_, EV3, [False] * len(segs))
+    for seg, prof in zip(segs, profs, strict=True):
+        assert prof.v.max() <= seg.speed.max_speed * (1 + REL) + ABS
+
+
+def test_the_highest_level_drives_at_max_speed() -> None:
+    """maxSpeed(0.1) then "++++": the string climbs to 0.1 m/s (it used to reach 0.244 m/s)."""
+    speed = SpeedSettings(0.1, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment("++++", speed), _line(3.0), EV3)
+    assert res.profile.v.max() <= 0.1 * (1 + REL)
+    assert _exact_speed(res.profile, np.array([res.ramps[-1][0]]))[0] == pytest.approx(0.1, rel=1e-9)
+    assert res.diagnostics == ()
+    start = _exact_speed(res.profile, np.array([res.ramps[0][1]]))[0]
+    assert start == pytest.approx(0.1 / SPEED_STEP**4, rel=1e-9)
 
 
 @PROPS
@@ -229,9 +310,9 @@ def test_trailing_bang_brakes_at_the_maximum(length: float, body: str, fraction:
     speed = SpeedSettings(fraction * EV3.max_speed, EV3.std_acceleration, EV3.std_deceleration)
     res = profile_segment(_segment(body + "_!", speed), _line(length), EV3)
     prof = res.profile
-    t_end = res.intervals[-1][1]
+    t_end = res.ramps[-1][0]
     ramp = prof.t >= t_end
-    v_end = float(prof.at(np.array([t_end]))[1][0])
+    v_end = float(_exact_speed(prof, np.array([t_end]))[0])
     d_max = EV3.max_acceleration
     if v_end >= d_max**2 / EV3.max_jerk + 0.01:
         # Long enough for the deceleration to reach its bound: a plateau at -max.
@@ -243,7 +324,7 @@ def test_trailing_bang_brakes_at_the_maximum(length: float, body: str, fraction:
         if v_end >= d_max**2 / EV3.max_jerk
         else 2 * math.sqrt(v_end / EV3.max_jerk)
     )
-    assert prof.duration - t_end == pytest.approx(shortest, abs=2 * PROFILE_STEP)
+    assert prof.duration - t_end == pytest.approx(shortest, abs=1e-9)
 
 
 def test_unshaped_straight_is_one_time_optimal_ruckig_move() -> None:
@@ -265,10 +346,15 @@ def test_bang_string_jumps_eight_times() -> None:
 
 
 def test_too_fast_strings_warn_and_clamp() -> None:
-    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
-    res = profile_segment(_segment("+++++!", sp), _line(4.0), EV3)
+    """On a circle whose wheel limit is below maxSpeed the higher levels are clamped: a warning."""
+    sp = SpeedSettings(EV3.max_speed, EV3.std_acceleration, EV3.std_deceleration)
+    path = _arc(0.5, 360.0)
+    res = profile_segment(_segment("+++++!", sp), path, EV3)
     assert [d.code for d in res.diagnostics] == ["limit"]
-    assert res.profile.v.max() <= EV3.max_speed * (1 + REL)
+    assert res.profile.v.max() <= wheel_speed_limit(EV3, 2.0) * (1 + REL)
+    # The same string within the limit says nothing.
+    slow = SpeedSettings(wheel_speed_limit(EV3, 2.0), EV3.std_acceleration, EV3.std_deceleration)
+    assert profile_segment(_segment("+++++!", slow), path, EV3).diagnostics == ()
 
 
 def test_short_moves_scale_the_string_down() -> None:
@@ -370,22 +456,30 @@ def test_each_stretch_accelerates_at_its_own_bound() -> None:
 
 
 def test_shaped_levels_are_clamped_where_they_are_driven() -> None:
-    """A string that rises once the robot has left a tight circle reaches the straight's top speed."""
-    k = 3.0
+    """A level held on a tight circle is clamped there (a warning), while the string climbs to
+    maxSpeed once the robot is on the straight that follows."""
+    k = 6.0
     path = Path(
         Pose(0, 0, 0),
         (PathPiece(1, 1.0, k, k), PathPiece(1, k / sigma_max(EV3), k, 0.0), PathPiece(1, 4.0, 0.0, 0.0)),
     )
-    sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
-    res = profile_segment(_segment("_++++!", sp), path, EV3)
+    sp = SpeedSettings(EV3.max_speed, EV3.std_acceleration, EV3.std_deceleration)
+    res = profile_segment(_segment("_-++!", sp), path, EV3)
     _check_limits(path, res.profile, EV3)
-    assert res.profile.v.max() > wheel_speed_limit(EV3, k) * 1.1
-    assert [d.code for d in res.diagnostics] == ["limit"]  # level 3 and 4 are above any limit
-    # The intervals keep their kinds: the hold holds, the rises never fall.
+    # The first level asks for more than the circle allows.
+    assert parse_control("_-++!").speeds(sp.max_speed)[0] > wheel_speed_limit(EV3, k)
+    assert res.profile.v.max() == pytest.approx(EV3.max_speed, rel=1e-3)
+    assert [d.code for d in res.diagnostics] == ["limit"]
+    # The intervals keep their kinds between the ramps: the hold holds, the rises never fall.
+    (_, ramp_end), (stop_begin, _) = res.ramps
     for t0, t1, kind in res.intervals:
-        inside = (res.profile.t >= t0) & (res.profile.t <= t1)
-        vs = res.profile.v[inside]
+        w0, w1 = max(t0, ramp_end), min(t1, stop_begin)
+        assert w1 > w0
+        vs = _exact_speed(res.profile, np.linspace(w0, w1, 101))
         if kind == "rise":
-            assert np.all(np.diff(vs) >= -V_TOL)
-        elif kind == "hold" and vs.size:
-            assert np.ptp(vs) <= V_TOL
+            assert np.all(np.diff(vs) >= -1e-12)
+        elif kind == "fall":
+            assert np.all(np.diff(vs) <= 1e-12)
+        else:
+            assert np.ptp(vs) <= 1e-9
+
