@@ -289,6 +289,16 @@ def test_chains_never_faster_than_max_speed(items: list[tuple[Path, str | None, 
         assert prof.v.max() <= seg.speed.max_speed * (1 + REL) + ABS
 
 
+def test_a_hand_over_is_within_both_moves_max_speed() -> None:
+    """A slow move handing over to a fast one ends at its own maxSpeed, not the next one's."""
+    slow = SpeedSettings(0.5 * EV3.max_speed, EV3.std_acceleration, EV3.std_deceleration)
+    fast = SpeedSettings(EV3.max_speed, EV3.std_acceleration, EV3.std_deceleration)
+    segs = [_segment("=", slow, 0), _segment("=", fast, 1)]
+    profs, _ = profile_chain(segs, [_line(1.0), _line(1.0)], EV3, [False, False])
+    assert profs[0].end_speed == pytest.approx(slow.max_speed, rel=1e-9)
+    assert profs[0].v.max() <= slow.max_speed * (1 + REL)
+
+
 def test_the_highest_level_drives_at_max_speed() -> None:
     """maxSpeed(0.1) then "++++": the string climbs to 0.1 m/s (it used to reach 0.244 m/s)."""
     speed = SpeedSettings(0.1, EV3.std_acceleration, EV3.std_deceleration)
