@@ -7,21 +7,28 @@ physical limits.
 
 The interpretation in brief:
 
-* A string of n characters divides the *cruise* of the move into n intervals of equal time.
-  The start ramp (from standstill, or from the previous move's speed) comes before the first
-  interval and the end ramp (to standstill, or to the hand-over speed) after the last.
-* The speed between the ramps moves over a ladder of levels: level 0 is the move's standard
-  speed (its ``maxSpeed`` setting), and level l is ``standard * SPEED_STEP ** l``.  A ``+``
-  climbs one level during its interval (smoothly, over the whole interval), a ``-`` descends one
-  level, every other character holds.  Levels above what the robot can drive on the path are
-  clamped, with a ``limit`` warning.
+* A string of n characters divides the *whole* move into n intervals of equal time, the start
+  ramp (from standstill, or from the previous move's speed) and the end ramp (to standstill, or
+  to the hand-over speed) included: the start ramp lies at the beginning of the first interval,
+  the end ramp at the end of the last, and each character acts in what the ramps leave of its
+  interval.  So the same string looks the same on a short and on a long move.  Where a ramp
+  covers whole intervals (a long string on a short move), their change of level is made in the
+  first (last) interval the ramp leaves uncovered.
+* The speed moves over a ladder of levels, each :data:`SPEED_STEP` times faster than the one
+  below.  A ``+`` climbs one level during its interval (smoothly, over what is left of it), a
+  ``-`` descends one level, every other character holds.  ``maxSpeed`` is a maximum: the
+  string's highest level drives at the move's ``maxSpeed`` and every other level below it
+  (:meth:`ControlPlan.speeds`), so ``"++++"`` at ``maxSpeed(0.1)`` climbs from 0.041 to
+  0.1 m/s.  A move without a string cruises at ``maxSpeed``.  Where the path allows less than a
+  level (a tight circle) the level is clamped there, with a ``limit`` warning.
 * A leading ``!`` makes the start ramp use the physical maximum acceleration; a trailing ``!``
   makes the end ramp brake as hard as the robot can, as late as possible.  An inner ``!`` brakes
   to a standstill as hard as possible in the middle of its interval and starts again at once,
   back to the level it had (a "jump").
-* A leading ``=`` starts at the previous move's final speed (no start ramp from standstill); a
-  trailing ``=`` hands the speed over to the next move instead of stopping.  Both ends of a
-  hand-over must say ``=``; otherwise the ``=`` is ignored and the move starts or stops normally.
+* A leading ``=`` starts at the previous move's final speed (the start ramp goes from there to
+  the first level); a trailing ``=`` hands the speed over to the next move instead of stopping.
+  Both ends of a hand-over must say ``=``; otherwise the ``=`` is ignored and the move starts or
+  stops normally.
 * Apart from these roles the first and last characters are ordinary intervals (they hold).
 """
 
@@ -33,8 +40,8 @@ from typing import Literal
 
 #: Speed ratio between neighbouring levels: each ``+`` makes the robot 25 % faster, each ``-``
 #: divides its speed by 1.25.  A ratio (rather than a fixed step in m/s) means that ``"++--"``
-#: returns exactly to the standard speed, the speed never reaches zero however many ``-`` follow,
-#: and a string reads the same whatever the robot's standard speed.
+#: returns exactly to the speed it started at, the speed never reaches zero however many ``-``
+#: follow, and a string reads the same whatever the move's ``maxSpeed``.
 SPEED_STEP = 1.25
 
 StartMode = Literal["normal", "hard", "carry"]
@@ -71,7 +78,8 @@ class ControlPlan:
     """What a (normalised) control string asks for, as data.
 
     ``intervals`` has one kind per character; ``levels[i]`` is the speed level at the end of
-    interval i (the level before the first interval is 0).  An unshaped move (no string) has no
+    interval i (the level before the first interval is :attr:`first_level`, 0 for a whole
+    string); :meth:`speeds` turns levels into m/s.  An unshaped move (no string) has no
     intervals and normal start and end.
     """
 
