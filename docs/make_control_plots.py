@@ -20,6 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -137,7 +138,8 @@ def plot(name: str, title: str, body: str) -> list[str]:
     return [d.format() for d in result.diagnostics]
 
 
-def _save(fig: plt.Figure, name: str) -> None:
+def _save(fig: Figure, name: str) -> None:
+    """Write the figure to ``docs/img/<name>.png`` and close it."""
     fig.tight_layout()
     OUT.mkdir(exist_ok=True)
     fig.savefig(OUT / f"{name}.png")
