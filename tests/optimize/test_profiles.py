@@ -18,6 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from ccr.compile import compile_source
 from ccr.defaults import CONTROL_PERIOD, PROFILE_STEP
 from ccr.ir import (
     SPEED_STEP,
@@ -308,6 +309,19 @@ def test_the_highest_level_drives_at_max_speed() -> None:
     assert res.diagnostics == ()
     start = _exact_speed(res.profile, np.array([res.ramps[0][1]]))[0]
     assert start == pytest.approx(0.1 / SPEED_STEP**4, rel=1e-9)
+
+
+def test_asking_more_than_the_robot_can_do_still_warns() -> None:
+    """maxSpeed(2) then "++++" through the whole pipeline: a limit warning at the setting's line,
+    and the string peaks at what the robot can do."""
+    source = (
+        'from ccr import *\nscene(width=14, depth=5)\nnille = robot("Nille", color(255, 128, 128))\n'
+        'initialPose(nille, -6, 1, east)\nmaxSpeed(2)\nmove(nille, 3, "++++")\n'
+    )
+    plan = compile_source(source, "show.py").plan
+    assert [(d.code, d.src[0].line) for d in plan.diagnostics] == [("limit", 5)]
+    assert np.abs(plan.robots[0].samples.v).max() == pytest.approx(EV3.max_speed, rel=1e-3)
+    assert np.abs(plan.robots[0].samples.v).max() <= EV3.max_speed * (1 + REL)
 
 
 @PROPS
