@@ -1,9 +1,13 @@
 """Control-string shapes: a phase driven by its string's levels and intervals.
 
 See :mod:`ccr.ir.control` for what a string asks for and ``docs/control-strings.md`` for the
-interpretation with plots.  The shape is built from the same symmetric jerk-limited speed
-transitions that Ruckig produces, with the interval length solved so that the move covers its
-path exactly and each level clamped by the limit where it is driven.
+interpretation with plots.  The string's n intervals partition the phase's whole time: the
+start ramp lies at the beginning of the first interval, the end ramp at the end of the last,
+and each character's change of speed fills what the ramps leave of its interval (a
+:class:`_Window`).  The string's highest level drives at ``maxSpeed``.  The shape is built from
+the same symmetric jerk-limited speed transitions that Ruckig produces, with the interval
+length solved so that the move covers its path exactly (:func:`_solve_tau`) and each level
+clamped by the limit where it is driven (:func:`_local_levels`).
 """
 
 from __future__ import annotations
@@ -29,7 +33,8 @@ class _Window:
     """Where the speed follows the string within one interval: the interval less the part a
     ramp covers.  ``first`` and ``last`` index the levels it goes between; a ramp that covers
     whole intervals hands their change of level to the first (last) window it leaves, so
-    ``last - first`` may exceed 1 there.  A jump dips only in a window of its own interval."""
+    ``last - first`` may exceed 1 there.  A jump dips where its window starts and ends at one
+    speed."""
 
     begin: float
     end: float
