@@ -20,9 +20,11 @@ from hypothesis import strategies as st
 
 from ccr.compile import compile_source
 from ccr.defaults import CONTROL_PERIOD, PROFILE_STEP
+from ccr.diagnostics import Diagnostic
 from ccr.ir import (
     SPEED_STEP,
     FloatArray,
+    Gear,
     Path,
     PathPiece,
     Pose,
@@ -44,6 +46,7 @@ from ccr.optimize.profiles import (
     wheel_speed_limit,
 )
 
+GEARS: tuple[Gear, Gear] = (1, -1)
 REL = 1e-6
 ABS = 1e-9
 V_TOL = 2e-4
@@ -65,8 +68,8 @@ def _wait(index: int, duration: float) -> Segment:
     return Segment("nille", index, "wait", None, Pose(0, 0, 0), Pose(0, 0, 0), WaitSpec(duration), sp)
 
 
-def _line(length: float, gear: int = 1) -> Path:
-    return Path(Pose(0, 0, 0), (PathPiece(gear, length, 0.0, 0.0),))  # type: ignore[arg-type]
+def _line(length: float, gear: Gear = 1) -> Path:
+    return Path(Pose(0, 0, 0), (PathPiece(gear, length, 0.0, 0.0),))
 
 
 def _arc(radius: float, degrees: float, side: float = 1.0) -> Path:
@@ -88,7 +91,7 @@ def paths(draw: st.DrawFn, rtype: RobotType = EV3, cusps: bool = True, jumps: bo
     k_max = rtype.max_curvature
     s_max = sigma_max(rtype)
     n_phases = draw(st.integers(1, 3)) if cusps else 1
-    gear = draw(st.sampled_from([1, -1]))
+    gear: Gear = draw(st.sampled_from(GEARS))
     pieces: list[PathPiece] = []
     for _ in range(n_phases):
         k = draw(st.floats(-k_max, k_max)) if draw(st.booleans()) else 0.0
@@ -98,13 +101,13 @@ def paths(draw: st.DrawFn, rtype: RobotType = EV3, cusps: bool = True, jumps: bo
                 k = draw(st.floats(-k_max, k_max))
                 kind = "hold"
             if kind == "hold":
-                pieces.append(PathPiece(gear, draw(st.floats(0.02, 2.0)), k, k))  # type: ignore[arg-type]
+                pieces.append(PathPiece(gear, draw(st.floats(0.02, 2.0)), k, k))
             else:
                 k1 = draw(st.floats(-k_max, k_max))
                 length = max(abs(k1 - k) / s_max, draw(st.floats(0.02, 1.5)))
-                pieces.append(PathPiece(gear, length, k, k1))  # type: ignore[arg-type]
+                pieces.append(PathPiece(gear, length, k, k1))
                 k = k1
-        gear = -gear
+        gear = -1 if gear == 1 else 1
     return Path(Pose(0, 0, 0), tuple(pieces))
 
 
@@ -389,7 +392,9 @@ def test_short_moves_scale_the_string_down() -> None:
     _check_limits(_line(0.1), res.profile, EV3)
 
 
-def _chain_case(controls_: list[str | None], paths_: Sequence[Path | None], stops: list[bool] | None = None):  # type: ignore[no-untyped-def]
+def _chain_case(
+    controls_: Sequence[str | None], paths_: Sequence[Path | None], stops: list[bool] | None = None
+) -> tuple[list[Profile], list[Diagnostic]]:
     sp = SpeedSettings(EV3.std_speed, EV3.std_acceleration, EV3.std_deceleration)
     segs = [
         _wait(i, 1.0) if p is None else _segment(c, sp, i)
