@@ -122,8 +122,15 @@ def _audit(event: str, args: tuple[Any, ...]) -> None:
         opened.add(os.fspath(path))
 
 
+#: Kernel and device trees: CCR itself reads /proc (the umask, live writers), and no script's source
+#: or data lives there, so nothing under them is worth watching.
+_SYSTEM_TREES = ("/proc/", "/sys/", "/dev/")
+
+
 def _is_users(file: str | os.PathLike[str]) -> bool:
     path = os.path.abspath(os.fspath(file))
+    if path.startswith(_SYSTEM_TREES):
+        return False
     if path.startswith(_CCR_DIR + os.sep) or not os.path.isfile(path) or path.endswith(".pyc"):
         return False
     installed = {sys.prefix, sys.base_prefix, sys.exec_prefix}
