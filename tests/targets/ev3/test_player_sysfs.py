@@ -105,6 +105,11 @@ def test_player_ends_every_stop_on_its_mark(
     # (and, independent of real time, for the in-process simulator's properties); a starved run
     # must still end within twice that.
     mark_m, mark_deg = (0.02, 2.0) if starved else (0.01, 1.0)
+    if settings:
+        # The EV3 gyro reports whole degrees and drifts; fusing it trades the encoders' exact
+        # heading on this plant (whose errors the encoders see) for one within about a degree of
+        # quantisation and residual bias. The 1 degree goal is the encoders' case above.
+        mark_deg *= 2.0
     settled = [(r["t"], r["settled"]) for r in records if r["settled"] is not None]
     segments = plan["robots"][0]["segments"]
     assert [s for _t, s in settled] == list(range(len(segments)))
@@ -179,7 +184,11 @@ def test_player_through_barriers_on_its_own(tmp_path: Path) -> None:
     code, err = _finish(proc, harness, timeout=plan["duration"] * 2 + 30)
     assert code == 0, err
     records = [json.loads(line) for line in log.read_text().splitlines()]
+    periods = [b["t"] - a["t"] for a, b in itertools.pairwise(records)]
+    late_ticks = sum(p > 0.03 for p in periods) / len(periods)
+    # As in the test above: twice the bound when the test machine skips ticks.
     t0 = records[0]["t"]
+    mark_m, mark_deg = (0.02, 2.0) if late_ticks > 0.01 else (0.01, 1.0)
     segments = plan["robots"][0]["segments"]
     settled = [(r["t"], r["settled"]) for r in records if r["settled"] is not None]
     assert [s for _t, s in settled] == list(range(len(segments)))
