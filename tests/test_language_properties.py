@@ -1,110 +1,46 @@
-"""Invariants of CCRScript over random scripts (issue 2): the language and the physics."""
+"""Invariants of CCRScript over random scripts covering the whole language (tests/scripts_gen.py).
+
+- a script either compiles or fails with a located error (never an internal error);
+- compiled plans obey the physics: wheel speeds and accelerations within the robot type, exact end
+  poses, samples uniform at ``dt`` over the whole show, barriers released at the latest arrival;
+- interleaving robots' instructions between barriers does not change the plan;
+- compiling twice gives the same plan.
+
+Example counts scale with the Hypothesis profile (tests/conftest.py): ``--hypothesis-profile=thorough``
+runs ten times as many.
+"""
 
 from __future__ import annotations
 
 import math
-import os
 import pathlib
-import random
-from typing import Any
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccr.compile import compile_source
+from ccr.compile import compile_script, compile_source
 from ccr.diagnostics import CCRError
 from ccr.frontend import run_source
 from ccr.schedule import Plan
+from ccr.verify.limits import check_limits
+from tests.scripts_gen import HEADER, Show, examples, render, shows
 
-HEADER = "from ccr import *\nscene(width=10, depth=5)\n"
-ROBOTS = ["A", "B", "C"]
-START = {"A": (-3.0, 1.0, 0.0), "B": (0.0, 1.0, 0.0), "C": (3.0, 1.0, 0.0)}
-
-# One instruction of one robot, as source text with {r} for the robot variable.
-instruction = st.one_of(
-    st.builds(lambda d: f"move({{r}}, {d:.3f})", st.floats(0.0, 1.5)),
-    st.builds(lambda d: f"moveBacking({{r}}, {d:.3f})", st.floats(0.0, 1.0)),
-    st.builds(
-        lambda kind, r, a: f"{kind}({{r}}, {r:.3f}, {a:.1f})",
-        st.sampled_from(["circleLeft", "circleRight", "circleLeftBacking", "circleRightBacking"]),
-        st.floats(0.3, 1.5),
-        st.floats(0.0, 400.0),
-    ),
-    st.builds(lambda t: f"wait({{r}}, {t:.2f})", st.floats(0.0, 2.0)),
-    st.builds(
-        lambda dx, dy, h: f"moveTo({{r}}, {{x}} + {dx:.2f}, {{y}} + {dy:.2f}, {h:.0f})",
-        st.floats(-1.0, 1.0),
-        st.floats(0.5, 2.0),
-        st.sampled_from([0.0, 45.0, 90.0, 270.0]),
-    ),
-)
-
-# The same with an optional control string, for the properties that concern speed shaping.
-CONTROLS = ["", ', "="', ', "++--"', ', "!"', ', "+="', ', "=-"', ', "!__!"', ', "=+++"']
-shaped_instruction = st.one_of(
-    st.builds(lambda d, c: f"move({{r}}, {d:.3f}{c})", st.floats(0.05, 1.5), st.sampled_from(CONTROLS)),
-    st.builds(
-        lambda kind, r, a, c: f"{kind}({{r}}, {r:.3f}, {a:.1f}{c})",
-        st.sampled_from(["circleLeft", "circleRight"]),
-        st.floats(0.25, 1.5),
-        st.floats(5.0, 400.0),
-        st.sampled_from(CONTROLS),
-    ),
-    st.builds(
-        lambda dx, dy, h, c: f"moveTo({{r}}, {{x}} + {dx:.2f}, {{y}} + {dy:.2f}, {h:.0f}{c})",
-        st.floats(-1.0, 1.0),
-        st.floats(0.5, 2.0),
-        st.sampled_from([0.0, 45.0, 90.0, 270.0]),
-        st.sampled_from(CONTROLS),
-    ),
-)
-shaped_show = st.lists(
-    st.fixed_dictionaries({r: st.lists(shaped_instruction, max_size=4) for r in ROBOTS[:2]}),
-    min_size=1,
-    max_size=2,
-)
-
-# A show: phases separated by synchronize(); per phase, per robot, a list of instructions.
-# Each phase ends with a barrier over all three robots ("") or over a pair ("A,B" ...).
-show = st.lists(
-    st.fixed_dictionaries(
-        {
-            **{r: st.lists(instruction, max_size=3) for r in ROBOTS},
-            "sync": st.sampled_from(["", "A,B", "B,C", "A,C"]),
-        }
-    ),
-    min_size=1,
-    max_size=3,
-)
-
-
-def render(phases: list[dict[str, Any]], order_seed: int | None) -> str:
-    """Script text; with a seed, each phase's instructions are randomly interleaved."""
-    rng = random.Random(order_seed)
-    lines = [HEADER]
-    robots = [r for r in phases[0] if r in ROBOTS]
-    for r in robots:
-        x, y, h = START[r]
-        lines.append(f'{r.lower()} = robot("{r}", color(100, 100, 100))\ninitialPose({r.lower()}, {x}, {y}, {h})\n')
-    for phase in phases:
-        queues = {r: [i.format(r=r.lower(), x=START[r][0], y=START[r][1]) for i in phase[r]] for r in robots}
-        if order_seed is None:
-            order = [r for r in robots for _ in queues[r]]
-        else:
-            order = [r for r in robots for _ in queues[r]]
-            rng.shuffle(order)
-        for r in order:
-            lines.append(queues[r].pop(0) + "\n")
-        members = [m.lower() for m in str(phase.get("sync", "")).split(",") if m]
-        lines.append(f"synchronize({', '.join(members)})\n")
-    return "".join(lines)
+#: Codes a script may fail with: the frontend's refusals and what the robot cannot drive.
+SCRIPT_FAULTS = {"script-error", "limit"}
 
 
 def without_src(doc: object) -> object:
-    """The plan document with script locations removed (they move when lines are reordered)."""
+    """The plan document with script locations removed (they move when lines are reordered).
+
+    Diagnostics are listed by line, so reordering lines reorders them: compared as a set.
+    """
     if isinstance(doc, dict):
-        return {k: without_src(v) for k, v in doc.items() if k != "src"}
+        out = {k: without_src(v) for k, v in doc.items() if k != "src"}
+        diagnostics = out.get("diagnostics")
+        if isinstance(diagnostics, list):
+            out["diagnostics"] = sorted(diagnostics, key=repr)
+        return out
     if isinstance(doc, list):
         return [without_src(v) for v in doc]
     return doc
@@ -114,67 +50,89 @@ def compiled(text: str) -> Plan:
     return compile_source(text, "show.py").plan
 
 
-#: Examples per property; CCR_EXAMPLES=200 for a thorough run before a release.
-EXAMPLES = int(os.environ.get("CCR_EXAMPLES", "8"))
-SLOW_OK = settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def assert_located(exc: CCRError, text: str) -> None:
+    """Every error of ``exc`` is a script fault at a line of ``text`` (in show.py), never CCR's own."""
+    n_lines = text.count("\n")
+    errors = [d for d in exc.diagnostics if d.severity == "error"]
+    assert errors, exc
+    for d in errors:
+        assert d.code in SCRIPT_FAULTS, d.format()
+        assert d.src, d.format()
+        assert all(loc.file == "show.py" and 1 <= loc.line <= n_lines for loc in d.src), d.format()
 
 
-@SLOW_OK
-@given(phases=show, seed=st.integers(0, 2**16))
-def test_interleaving_between_barriers_does_not_change_the_plan(phases: list[dict[str, Any]], seed: int) -> None:
-    grouped = compiled(render(phases, None))
-    shuffled = compiled(render(phases, seed))
-    assert without_src(grouped.to_json()) == without_src(shuffled.to_json())
+def compile_or_locate(text: str) -> Plan | None:
+    """The plan of ``text``, or ``None`` after checking that its failure is located."""
+    try:
+        return compiled(text)
+    except CCRError as exc:
+        assert_located(exc, text)
+        return None
 
 
-@SLOW_OK
-@given(phases=show)
-def test_sampled_end_poses_are_exact(phases: list[dict[str, Any]]) -> None:
-    plan = compiled(render(phases, None))
+def assert_physical(plan: Plan) -> None:
+    """The plan's samples are uniform and within each robot's limits; end poses and barriers exact."""
+    n = math.floor(plan.duration / plan.dt + 1e-9) + 1
     for rp in plan.robots:
+        rtype, s = rp.decl.type, rp.samples
+        assert all(len(getattr(s, k)) == len(s.t) for k in ("x", "y", "heading", "v", "wheel_left", "wheel_right"))
+        assert len(s.t) >= n and s.t[0] == 0.0, (len(s.t), n)
+        np.testing.assert_allclose(np.diff(s.t), plan.dt, rtol=0, atol=1e-9)
+        assert s.t[-1] >= plan.duration - 1e-9
+        limit = rtype.max_wheel_speed * (1 + 1e-6) + 1e-9
+        assert np.all(np.abs(s.wheel_left) <= limit) and np.all(np.abs(s.wheel_right) <= limit)
+        step = np.hypot(np.diff(s.x), np.diff(s.y))
+        assert np.all(step <= rtype.max_speed * plan.dt * (1 + 1e-6) + 1e-9)
+        # Finite differences of a jerk-limited profile may exceed the bound by at most jerk*dt.
+        slack = rtype.max_jerk * plan.dt * rtype.wheel_deg_per_metre()
+        for wheel in (s.wheel_left, s.wheel_right):
+            accel = np.abs(np.diff(wheel)) / plan.dt
+            assert np.all(accel <= rtype.max_wheel_acceleration * 1.02 + slack), float(accel.max())
         for ps in rp.segments:
             if ps.motion.path is None:
                 continue
-            end = rp.state_at(np.array([ps.t_start + ps.motion.duration]))
+            end = rp.state_at(np.array([ps.t_start + ps.motion.duration, ps.t_end]))
             exact = ps.segment.end_pose
-            assert math.hypot(end.x[0] - exact.x, end.y[0] - exact.y) <= 1e-3, ps.segment
-            dh = (end.heading[0] - exact.heading + 180.0) % 360.0 - 180.0
-            assert abs(dh) <= 0.1, ps.segment
-
-
-@SLOW_OK
-@given(phases=show)
-def test_physics_limits_hold_at_every_sample(phases: list[dict[str, Any]]) -> None:
-    plan = compiled(render(phases, None))
-    for rp in plan.robots:
-        rtype = rp.decl.type
-        s = rp.samples
-        tol = 1e-6
-        assert np.all(np.abs(s.wheel_left) <= rtype.max_wheel_speed * (1 + tol) + 1e-9)
-        assert np.all(np.abs(s.wheel_right) <= rtype.max_wheel_speed * (1 + tol) + 1e-9)
-        step = np.hypot(np.diff(s.x), np.diff(s.y))
-        assert np.all(step <= rtype.max_speed * plan.dt * (1 + 1e-6) + 1e-9)
-        for wheel in (s.wheel_left, s.wheel_right):
-            accel = np.abs(np.diff(wheel)) / plan.dt
-            # Finite differences of a jerk-limited profile may exceed the bound by at most jerk*dt.
-            slack = rtype.max_jerk * plan.dt * rtype.wheel_deg_per_metre()
-            assert np.all(accel <= rtype.max_wheel_acceleration * 1.02 + slack), float(accel.max())
-
-
-@SLOW_OK
-@given(phases=show)
-def test_barriers_release_at_the_latest_arrival_and_waiters_hold_still(phases: list[dict[str, Any]]) -> None:
-    plan = compiled(render(phases, None))
+            assert np.all(np.hypot(end.x - exact.x, end.y - exact.y) <= 1e-3), ps.segment
+            dh = (end.heading - exact.heading + 180.0) % 360.0 - 180.0
+            assert np.all(np.abs(dh) <= 0.1), ps.segment
     for pb in plan.barriers:
         assert pb.t == max(t for _, t in pb.arrivals)
         for name, arrival in pb.arrivals:
-            rp = plan.robot(name)
             if pb.t - arrival < 0.05:
                 continue
-            times = np.linspace(arrival, pb.t, 7)
-            state = rp.state_at(times)
+            state = plan.robot(name).state_at(np.linspace(arrival, pb.t, 7))
             assert np.ptp(state.x) < 1e-9 and np.ptp(state.y) < 1e-9
             assert np.all(np.abs(state.v) <= 1e-9)
+    assert check_limits(plan) == [], [d.format() for d in check_limits(plan)]
+
+
+def compiling(n: int) -> settings:
+    """Settings of a property that compiles scripts: ``n`` examples at the default profile."""
+    return settings(max_examples=examples(n), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@compiling(50)
+@given(show=shows())
+def test_a_show_compiles_to_a_physical_plan_or_fails_at_its_line(show: Show) -> None:
+    plan = compile_or_locate(render(show))
+    if plan is not None:
+        assert [rp.name for rp in plan.robots] == [r.name for r in show.robots]
+        assert_physical(plan)
+
+
+@compiling(20)
+@given(show=shows(), seed=st.integers(0, 2**16))
+def test_interleaving_does_not_change_the_plan_and_compiling_is_deterministic(show: Show, seed: int) -> None:
+    text = render(show)
+    plan = compile_or_locate(text)
+    shuffled = compile_or_locate(render(show, seed))
+    if plan is None:
+        assert shuffled is None  # the same fault, wherever its line went
+        return
+    assert shuffled is not None
+    assert without_src(shuffled.to_json()) == without_src(plan.to_json())
+    assert compiled(text).dumps() == plan.dumps()
 
 
 def test_circles_and_there_and_back_return_to_start() -> None:
@@ -216,29 +174,26 @@ def _literal(value: object) -> str:
     return repr(value)
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=examples(150), deadline=None)
 @given(calls=st.lists(st.tuples(vocabulary, st.lists(garbage, max_size=6)), min_size=1, max_size=4))
 def test_garbage_arguments_never_escape_as_a_traceback(calls: list[tuple[str, list[object]]]) -> None:
+    """Wrong values anywhere are refused at their line, by the frontend or the compiler."""
     body = 'a = robot("A", color(1,2,3))\ninitialPose(a, 0, 1, north)\n'
     body += "".join(f"{name}({', '.join(_literal(v) for v in args)})\n" for name, args in calls)
+    text = HEADER + body
     try:
-        script = run_source(HEADER + body, "show.py")
+        script = run_source(text, "show.py")
     except CCRError as exc:
         assert all(d.code == "script-error" for d in exc.diagnostics), exc
-        assert all(d.src and d.src[0].file == "show.py" for d in exc.diagnostics), exc
+        assert_located(exc, text)
         return
     try:
-        compile_source(HEADER + body, "show.py")
+        plan = compile_script(script).plan
     except CCRError as exc:
-        assert all(d.code != "internal-error" for d in exc.diagnostics), exc
-    assert script is not None
-
-
-@SLOW_OK
-@given(phases=show)
-def test_the_same_script_compiles_to_the_same_plan_twice(phases: list[dict[str, Any]]) -> None:
-    text = render(phases, None)
-    assert compiled(text).dumps() == compiled(text).dumps()
+        assert_located(exc, text)
+        return
+    assert "A" in [rp.name for rp in plan.robots]
+    assert_physical(plan)
 
 
 def test_a_cached_recompile_gives_the_same_plan(tmp_path: pathlib.Path) -> None:
@@ -255,13 +210,3 @@ def test_a_cached_recompile_gives_the_same_plan(tmp_path: pathlib.Path) -> None:
     warm = compile_file(script, cache_dir=cache).plan.dumps()
     assert cold == warm
     assert any(cache.rglob("*.json")), "the cache stored nothing"
-
-
-@SLOW_OK
-@given(phases=shaped_show)
-def test_the_verifier_never_rejects_what_the_compiler_plans(phases: list[dict[str, Any]]) -> None:
-    """Compiled plans stay within the robot's limits as the limit checker measures them."""
-    from ccr.verify.limits import check_limits
-
-    plan = compiled(render(phases, None))
-    assert check_limits(plan) == [], [d.format() for d in check_limits(plan)]
