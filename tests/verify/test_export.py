@@ -1,4 +1,8 @@
-"""UPPAAL and TChecker exports parse and have the structure of docs/verification.md."""
+"""UPPAAL and TChecker exports parse and have the structure of docs/verification.md.
+
+The exporters' text is checked against goldens, and the command line's ``--uppaal`` / ``--tchecker``
+(through ``ccr compile --verify`` and ``ccr verify plan.json``) against what ``verify`` returns.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from ccr.cli import main
 from ccr.compile import CompileResult, compile_file
+from ccr.schedule import load_plan
+from ccr.verify import Report, verify
 from ccr.verify.tchecker import tchecker_text
 from ccr.verify.timing import analyze_timing
 from ccr.verify.uppaal import ta_model_of, uppaal_xml
@@ -117,3 +124,64 @@ def test_tchecker_structure(cross_sync: CompileResult, tmp_path: Path) -> None:
     initial = [f for f in decls["location"] if len(f) > 2 and f[2].startswith("initial:")]
     assert len(initial) == 2
     _check_golden("cross_sync.tck", text)
+
+
+def test_a_missing_golden_fails(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without CCR_UPDATE_GOLDEN, a golden file that is not there is a failure, and none is written."""
+    monkeypatch.delenv("CCR_UPDATE_GOLDEN", raising=False)
+    with pytest.raises(AssertionError, match="missing"):
+        _check_golden("no-such-show.xml", "<nta/>")
+    assert not (GOLDEN / "no-such-show.xml").exists()
+
+
+def _check_models(xml_path: Path, tck_path: Path, expected: Report, conflicts: int) -> None:
+    """The written files parse, are what ``verify`` returned, and carry one query per conflict."""
+    assert expected.uppaal_xml is not None and expected.tchecker_text is not None
+    xml, tck = xml_path.read_text(encoding="utf-8"), tck_path.read_text(encoding="utf-8")
+    assert xml == expected.uppaal_xml
+    assert tck == expected.tchecker_text
+    root = ET.fromstring(xml)
+    assert root.tag == "nta" and [t.findtext("name") for t in root.findall("template")] == ["A", "B"]
+    formulas = [q.findtext("formula") or "" for q in root.iter("query")]
+    assert sum(f.startswith("A[] not ((A.") for f in formulas) == conflicts
+    decls = _parse_tchecker(tck)
+    # The robots, then one observer process per conflict.
+    assert [f[0] for f in decls["process"]] == ["A", "B", *(f"obs_{k}" for k in range(conflicts))]
+    assert sum("labels: conflict_" in f[-1] for f in decls["location"]) == conflicts
+
+
+def test_cli_writes_the_models_of_compile_verify_and_of_verify_plan_json(tmp_path: Path) -> None:
+    """``--uppaal`` / ``--tchecker`` through both commands: the same models ``verify`` returns."""
+    out = tmp_path / "out"
+    script = str(HERE / "scripts" / "cross.py")
+    models = ["--uppaal", str(tmp_path / "c.xml"), "--tchecker", str(tmp_path / "c.tck")]
+    assert main(["compile", script, "--out", str(out), "--verify", "--no-cache", "-q", *models]) == 1
+    compiled = verify(compile_file(script).plan, export_models=True)
+    _check_models(tmp_path / "c.xml", tmp_path / "c.tck", compiled, conflicts=1)
+
+    models = ["--uppaal", str(tmp_path / "v.xml"), "--tchecker", str(tmp_path / "v.tck")]
+    assert main(["verify", str(out / "plan.json"), "-q", *models]) == 1
+    loaded = verify(load_plan(out / "plan.json"), export_models=True)
+    _check_models(tmp_path / "v.xml", tmp_path / "v.tck", loaded, conflicts=1)
+    # The plan file carries exact motions: its model is the compiled show's model.
+    assert (tmp_path / "v.xml").read_text() == (tmp_path / "c.xml").read_text()
+    assert (tmp_path / "v.tck").read_text() == (tmp_path / "c.tck").read_text()
+
+
+def test_cli_exports_honour_the_drift_flag(tmp_path: Path) -> None:
+    """At 1 % the crossing's gap stays open: no conflict query, and the model says so."""
+    out = tmp_path / "out"
+    script = str(HERE / "scripts" / "cross.py")
+    assert main(["compile", script, "--out", str(out), "-q"]) == 0
+    models = ["--uppaal", str(tmp_path / "v.xml"), "--tchecker", str(tmp_path / "v.tck")]
+    assert main(["verify", str(out / "plan.json"), "-q", "--drift", "0.01", *models]) == 0
+    loaded = verify(load_plan(out / "plan.json"), drift=0.01, export_models=True)
+    _check_models(tmp_path / "v.xml", tmp_path / "v.tck", loaded, conflicts=0)
+
+
+def test_models_need_verify(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``ccr compile --uppaal`` without ``--verify`` is a command-line error, and writes nothing."""
+    xml = tmp_path / "m.xml"
+    code = main(["compile", str(HERE / "scripts" / "cross.py"), "--out", str(tmp_path / "out"), "--uppaal", str(xml)])
+    assert code == 2 and not xml.exists()
+    assert "--verify" in capsys.readouterr().err
