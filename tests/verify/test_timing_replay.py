@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from ccr.diagnostics import SrcLoc
@@ -385,7 +385,38 @@ def replaying(n: int) -> settings:
     )
 
 
+#: Found by this property: pieces whose boxes meet while none of their cells' boxes do crashed the
+#: analysis (IndexError in ``pair_hits``, an internal error of ``ccr compile --verify``).
+BOXES_MEET_CELLS_DO_NOT = Layout(
+    starts=((2.402, 3.726, 168.7), (4.626, 1.362, 281.4), (1.12, 1.726, 90.9)),
+    phases=(
+        (
+            (
+                (("move", 2.331019570241118, 0.24826228919458862), ("circleRight", 0.5433978879216999, 64.14901044624241, 0.16500856488280158)),
+                (("wait", 4.319773527337562), ("move", 3.098227849100738, 0.24541437403404212)),
+                (("wait", 8.889547054675123), ("move", 3.3699970014065004, 0.24341639570308926)),
+            ),
+            (),
+        ),
+        (
+            (
+                (("wait", 1.820901806663525), ("move", -0.9362817897440139, 0.13448827921612103)),
+                (("wait", 0.8573769885905143), ("move", 1.1, 0.2083460847955962)),
+                (("wait", 0.5533841749206552), ("circleRight", 0.3294475435580206, 67.5, 0.15082996472107835), ("wait", 2.33825706510823)),
+            ),
+            (),
+        ),
+        (((("circleLeft", 0.3029227791859093, 92.462909803239, 0.29094722019588537), ("wait", 1.1), ("move", -0.47442917543775165, 0.22398536457111307)), (), ()), ()),
+        (((), (), (("wait", 2.9208061612362037), ("circleRight", 0.5433978879216999, 64.14901044624241, 0.16500856488280158), ("move", 1.1, 0.2083460847955962))), ()),
+    ),
+    accel=None,
+    drift=0.05,
+    clearance=0.0,
+)
+
+
 @replaying(15)
+@example(layout=BOXES_MEET_CELLS_DO_NOT, seed=0)
 @given(layout=layouts(), seed=st.integers(0, 2**16))
 def test_timing_analysis_agrees_with_replays(layout: Layout, seed: int) -> None:
     check_against_replays(layout, seed)

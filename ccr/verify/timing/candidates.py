@@ -194,6 +194,8 @@ def pair_hits(
     ib = np.array([c[1] for c in cands], dtype=np.int64)
     la, lb = ma.leaves, mb.leaves
     cand, xa, xb = _leaf_pairs(la, lb, ia, ib)
+    if cand.size == 0:  # the pieces' boxes meet but no two of their cells' boxes do
+        return []
     g_ab = lb.t0[xb] - la.t1[xa]
     g_ba = la.t0[xa] - lb.t1[xb]
     gap = np.maximum(g_ab, g_ba)
