@@ -305,7 +305,13 @@ def _pairs(show: Show) -> list[tuple[str, str]]:
 
 
 def _in_window(rep: Replay, r: str, c: Conflict) -> npt.NDArray[np.bool_]:
-    return (rep.planned_hi[r] >= c.t_start - WINDOW_SLACK) & (rep.planned_lo[r] <= c.t_end + WINDOW_SLACK)
+    """Where robot ``r``'s pose stands for a planned time inside the conflict's window.
+
+    A conflict with a robot at rest after its last move has no finite end, and the analysis then
+    reports ``t_end == t_start``: such a window is open to the end of the show.
+    """
+    end = c.t_end if c.t_end > c.t_start else math.inf
+    return (rep.planned_hi[r] >= c.t_start - WINDOW_SLACK) & (rep.planned_lo[r] <= end + WINDOW_SLACK)
 
 
 def _timings(show: Show, drift: float, rng: random.Random, corners: bool) -> list[dict[str, list[float]]]:
@@ -414,9 +420,29 @@ BOXES_MEET_CELLS_DO_NOT = Layout(
     clearance=0.0,
 )
 
+#: Found by this property: C ends at rest where B passes late; the report's window is then
+#: ``t_end == t_start`` (26.69 s) though the contact is around 28.5 s (see :func:`_in_window`).
+OPEN_ENDED_WINDOW = Layout(
+    starts=((3.225, 3.987, 186.5), (4.645, 1.05, 290.4), (1.701, 1.25, 60.0)),
+    phases=(
+        (
+            (
+                (("move", 3.1119801163412486, 0.10788884098641063),),
+                (("wait", 3.543367953434338), ("move", 2.9, 0.1016108202036099), ("move", -0.7735047195555037, 0.24368335719613923)),
+                (("wait", 6.6140308643399), ("move", 1.8, 0.09), ("move", -0.7735047195555037, 0.24368335719613923)),
+            ),
+            (),
+        ),
+    ),
+    accel=None,
+    drift=0.05,
+    clearance=0.0,
+)
+
 
 @replaying(15)
 @example(layout=BOXES_MEET_CELLS_DO_NOT, seed=0)
+@example(layout=OPEN_ENDED_WINDOW, seed=0)
 @given(layout=layouts(), seed=st.integers(0, 2**16))
 def test_timing_analysis_agrees_with_replays(layout: Layout, seed: int) -> None:
     check_against_replays(layout, seed)
