@@ -29,12 +29,31 @@ CODES = frozenset(
 
 
 @dataclass(frozen=True, slots=True)
+class CallSite:
+    """One enclosing call of a user function: the line that called it, and which call it was.
+
+    ``call`` numbers the calls of one recording (two runs of the same line in a loop get
+    different numbers), so a tool can group everything a single call produced.
+    """
+
+    file: str
+    line: int
+    call: int
+
+
+@dataclass(frozen=True, slots=True)
 class SrcLoc:
-    """A place in the user's script: the innermost frame outside the ``ccr`` package."""
+    """A place in the user's script: the innermost frame outside the ``ccr`` package.
+
+    ``callers`` is the chain of user-function calls that led there, innermost first (empty for
+    an instruction written at module level, and for locations not recorded by an instruction).
+    It is left out of comparison and hashing, so two runs of one line are still the same place.
+    """
 
     file: str
     line: int
     function: str | None = None
+    callers: tuple[CallSite, ...] = field(default=(), compare=False, repr=False)
 
     def __str__(self) -> str:
         return f"{self.file}:{self.line}"
@@ -63,7 +82,7 @@ class Diagnostic:
     def format(self) -> str:
         """``show.py:14: warning[forbidden-area]: message`` (the first location leads)."""
         where = f"{self.src[0]}: " if self.src else ""
-        return f"{where}{self.severity}[{self.code}]: {self.message}"
+        return one_line(f"{where}{self.severity}[{self.code}]: {self.message}")
 
     def to_json(self) -> dict[str, Any]:
         """The ``--report`` form of one diagnostic."""
@@ -76,6 +95,17 @@ class Diagnostic:
             "t_end": self.t_end,
             "src": [loc.to_json() for loc in self.src],
         }
+
+
+def one_line(text: str) -> str:
+    """``text`` with every unprintable character escaped (``\\n`` for a newline).
+
+    A diagnostic is one line a tool may match on; a robot name or a file name (from a script or a
+    plan file) with a newline in it must not be able to start a forged line of its own.
+    """
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 def error(

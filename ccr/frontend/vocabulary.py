@@ -9,8 +9,9 @@ from __future__ import annotations
 import math
 import numbers
 import os
-from typing import Any
+from typing import Any, Literal
 
+from ccr.defaults import MAX_CONTROL_LENGTH, MAX_LENGTH
 from ccr.diagnostics import ScriptError, SrcLoc
 from ccr.frontend.recorder import Recorder, Robot, _Setting, current
 from ccr.frontend.srcloc import user_srcloc
@@ -21,7 +22,9 @@ from ccr.ir import (
     Color,
     ControlPlan,
     ForbiddenArea,
+    Gear,
     Instruction,
+    PathMode,
     Pose,
     PoseSpec,
     ReferencePoint,
@@ -32,7 +35,14 @@ from ccr.ir import (
     WaitSpec,
     parse_control,
 )
-from ccr.ir.robot_types import EV3, HUMAN, calibrated, load_robot_type
+from ccr.ir.robot_types import EV3, HUMAN, MAX_NAME_LENGTH, NUMBER_RANGES, calibrated, load_robot_type
+
+#: The smallest circle radius (m): no robot type turns tighter than its ``min_turn_radius`` range.
+MIN_RADIUS = NUMBER_RANGES["min_turn_radius"][0]
+#: The most robots a script may declare, and the most instructions, barriers, forbidden areas and
+#: reference points together: far beyond any stage, and far below what exhausts memory.
+MAX_ROBOTS = 100
+MAX_SCRIPT_ITEMS = 100_000
 
 _SCENE_UNIT_HELP = {
     "sw": "the scene width",
@@ -66,18 +76,39 @@ def _number(value: object, what: str, instruction: str) -> float:
         value = float(value)
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise _fail(f"{instruction}: {what} must be a number, not {_show(value)}")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # a huge integer (10**400) has no float
+        raise _fail(f"{instruction}: {what} is far too large ({_show(value)}); give a sensible number") from None
     if not math.isfinite(out):
         raise _fail(f"{instruction}: {what} is {out}; give a finite number")
     return out
 
 
+def _length(value: object, what: str, instruction: str) -> float:
+    """A length or coordinate in metres, at most :data:`MAX_LENGTH` from zero."""
+    out = _number(value, what, instruction)
+    if abs(out) > MAX_LENGTH:
+        raise _fail(
+            f"{instruction}: {what} is {out:g} m; lengths and coordinates lie within "
+            f"{MAX_LENGTH:g} m (is the value in millimetres?)"
+        )
+    return out
+
+
 def _show(value: object) -> str:
     if isinstance(value, str):
-        return f"the text {value!r}"
+        return f"the text {_clip(repr(value))}"
     if value is None:
         return "None"
-    return f"{type(value).__name__} {value!r}"
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) > 10**30:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return f"{type(value).__name__} {_clip(repr(value))}"
+
+
+def _clip(text: str) -> str:
+    """A value's text short enough for one diagnostic line."""
+    return text if len(text) <= 60 else f"{text[:40]}... ({len(text)} characters)"
 
 
 def _robot(value: object, instruction: str) -> Robot:
@@ -115,8 +146,8 @@ def _pose_args(args: tuple[Any, ...], instruction: str) -> tuple[Pose, tuple[Any
             f"{instruction} needs a pose: either x, y, heading or pose(x, y, heading) "
             f"after the robot ({len(args)} value{'s' if len(args) != 1 else ''} given)"
         )
-    x = _number(args[0], "x", instruction)
-    y = _number(args[1], "y", instruction)
+    x = _length(args[0], "x", instruction)
+    y = _length(args[1], "y", instruction)
     heading = _number(args[2], "the heading", instruction)
     return Pose(x, y, heading), args[3:]
 
@@ -151,15 +182,31 @@ def _extras(
 
 def _parse_control(raw: str | None, instruction: str) -> ControlPlan:
     """The control string parsed once, here; every later stage reads the parsed form."""
+    if isinstance(raw, str) and len(raw) > MAX_CONTROL_LENGTH:
+        raise _fail(
+            f"{instruction}: the control string has {len(raw)} characters; at most "
+            f"{MAX_CONTROL_LENGTH} are allowed (each character is an equal share of the move)"
+        )
     try:
         return parse_control(raw)
     except ValueError as exc:
         raise _fail(f"{instruction}: {exc}") from None
 
 
+def _room_for_one_more(rec: Recorder, instruction: str) -> None:
+    items = len(rec.events) + len(rec.forbidden_areas) + len(rec.reference_points)
+    if items >= MAX_SCRIPT_ITEMS:
+        raise _fail(
+            f"{instruction}: the script already records {items:,} instructions, barriers and areas; "
+            f"at most {MAX_SCRIPT_ITEMS:,} are allowed (a loop that runs too often?)"
+        )
+
+
 def _record(rec: Recorder, robot_: Robot, kind: str, spec: Any, control: ControlPlan) -> None:
-    src = user_srcloc()
+    _room_for_one_more(rec, kind)
+    src = user_srcloc(calls=rec.calls)
     speed = rec.speed_settings(robot_, src)
+    rec.advance_clock(robot_, kind, spec, speed, control)
     rec.events.append(Instruction(robot_.name, kind, spec, src, speed, control))
     rec.robots[robot_.name].moved = True
 
@@ -174,8 +221,8 @@ def scene(width: object = None, depth: object = None) -> None:
         raise _fail(f"the scene is already declared at {rec.scene.src}; declare it once")
     if width is None or depth is None:
         raise _fail("scene needs both sizes: scene(width=10, depth=5)")
-    w = _number(width, "the width", "scene")
-    d = _number(depth, "the depth", "scene")
+    w = _length(width, "the width", "scene")
+    d = _length(depth, "the depth", "scene")
     if w <= 0 or d <= 0:
         raise _fail(f"scene: width and depth must be positive (got {w:g} x {d:g})")
     rec.scene = Scene(w, d, src=user_srcloc())
@@ -194,7 +241,7 @@ def color(r: object, g: object, b: object) -> Color:
 
 def pose(x: object, y: object, heading: object) -> Pose:
     """A pose as a value: position (m) and compass heading (degrees)."""
-    return Pose(_number(x, "x", "pose"), _number(y, "y", "pose"), _number(heading, "the heading", "pose"))
+    return Pose(_length(x, "x", "pose"), _length(y, "y", "pose"), _number(heading, "the heading", "pose"))
 
 
 def robotType(base: RobotType | None = None, **changes: Any) -> RobotType:
@@ -219,12 +266,25 @@ def loadRobotType(path: object) -> RobotType:
         raise _fail(f"loadRobotType: {exc}") from None
 
 
+def _check_name(name: str, instruction: str) -> None:
+    """A name is one line of printable text: it appears in diagnostics, plan files and views."""
+    if len(name) > MAX_NAME_LENGTH:
+        raise _fail(f"{instruction}: the name has {len(name)} characters; at most {MAX_NAME_LENGTH} are allowed")
+    if not name.isprintable():
+        bad = next(c for c in name if not c.isprintable())
+        raise _fail(
+            f"{instruction}: the name {_clip(repr(name))} contains the unprintable character {bad!r}; "
+            "a name is one line of visible text"
+        )
+
+
 def robot(name: object, *args: object, type: RobotType | None = None) -> Robot:
     """Introduce a robot: ``robot("Nille", color(255, 128, 128))``, optionally with a type."""
     rec = current()
     rec.require_scene("robot")
     if not isinstance(name, str) or not name.strip():
         raise _fail(f"robot needs a name as text, e.g. robot(\"Nille\", color(255, 128, 128)), not {_show(name)}")
+    _check_name(name, "robot")
     rtype = type
     col: Color | None = None
     for value in args:
@@ -237,6 +297,8 @@ def robot(name: object, *args: object, type: RobotType | None = None) -> Robot:
                 f"robot: unexpected argument {_show(value)}; write robot(\"{name}\", color(r, g, b)) "
                 f"or robot(\"{name}\", human, color(r, g, b))"
             )
+    if len(rec.robots) >= MAX_ROBOTS:
+        raise _fail(f"robot: a script declares at most {MAX_ROBOTS} robots; this would be robot {len(rec.robots) + 1}")
     if name in rec.robots:
         raise _fail(f"a robot named {name!r} already exists (at {rec.robots[name].robot.src}); names must differ")
     from ccr.frontend.recorder import _RobotState
@@ -264,12 +326,16 @@ def initialPose(rob: object, *args: object) -> None:
     state.initial_src = user_srcloc()
 
 
-def _move_to(kind: str, rob: object, args: tuple[Any, ...], control: str | None, mode: str) -> None:
+#: The path option's mode, by the option's script name.
+_MODE_OF: dict[str, PathMode] = {"forward": "forward", "backward": "backward", "smart": "smart"}
+
+
+def _move_to(kind: str, rob: object, args: tuple[Any, ...], control: str | None, mode: PathMode) -> None:
     rec, robot_ = _placed_robot(rob, kind)
     target, rest = _pose_args(args, kind)
     ctrl, option = _extras(rest, kind, allow_option=(kind == "moveTo"), control=control)
-    chosen = option.name if option is not None else mode
-    _record(rec, robot_, kind, PoseSpec(target, chosen), ctrl)  # type: ignore[arg-type]
+    chosen = _MODE_OF[option.name] if option is not None else mode
+    _record(rec, robot_, kind, PoseSpec(target, chosen), ctrl)
 
 
 def moveTo(rob: object, *args: Any, control: str | None = None) -> None:
@@ -282,16 +348,16 @@ def moveToBacking(rob: object, *args: Any, control: str | None = None) -> None:
     _move_to("moveToBacking", rob, args, control, "backward")
 
 
-def _straight(kind: str, rob: object, args: tuple[Any, ...], control: str | None, gear: int) -> None:
+def _straight(kind: str, rob: object, args: tuple[Any, ...], control: str | None, gear: Gear) -> None:
     rec, robot_ = _placed_robot(rob, kind)
     if not args:
         raise _fail(f"{kind} needs a distance in metres: {kind}({_var(robot_)}, 2)")
-    distance = _number(args[0], "the distance", kind)
+    distance = _length(args[0], "the distance", kind)
     if distance < 0:
         other = "moveBacking" if kind == "move" else "move"
         raise _fail(f"{kind}: the distance must not be negative (got {distance:g}); use {other} to go the other way")
     ctrl, _ = _extras(tuple(args[1:]), kind, allow_option=False, control=control)
-    _record(rec, robot_, kind, StraightSpec(distance, gear), ctrl)  # type: ignore[arg-type]
+    _record(rec, robot_, kind, StraightSpec(distance, gear), ctrl)
 
 
 def move(rob: object, *args: Any, control: str | None = None) -> None:
@@ -304,20 +370,27 @@ def moveBacking(rob: object, *args: Any, control: str | None = None) -> None:
     _straight("moveBacking", rob, args, control, -1)
 
 
-def _circle(kind: str, rob: object, args: tuple[Any, ...], control: str | None, side: str, gear: int) -> None:
+def _circle(
+    kind: str, rob: object, args: tuple[Any, ...], control: str | None, side: Literal["left", "right"], gear: Gear
+) -> None:
     rec, robot_ = _placed_robot(rob, kind)
     if len(args) < 2:
         raise _fail(f"{kind} needs a radius (m) and an angle (degrees): {kind}({_var(robot_)}, 1, 90)")
-    radius = _number(args[0], "the radius", kind)
+    radius = _length(args[0], "the radius", kind)
     angle = _number(args[1], "the angle", kind)
     if radius <= 0:
         raise _fail(f"{kind}: the radius must be positive (got {radius:g} m)")
+    if radius < MIN_RADIUS:
+        raise _fail(
+            f"{kind}: a radius of {radius:g} m is tighter than any robot can turn; "
+            f"radii start at {MIN_RADIUS:g} m"
+        )
     if angle < 0:
         other = {"Right": "Left", "Left": "Right"}
         flipped = kind.replace("Right", "@").replace("Left", other["Left"]).replace("@", other["Right"])
         raise _fail(f"{kind}: the angle must not be negative (got {angle:g}); use {flipped} to turn the other way")
     ctrl, _ = _extras(tuple(args[2:]), kind, allow_option=False, control=control)
-    _record(rec, robot_, kind, ArcSpec(radius, angle, side, gear), ctrl)  # type: ignore[arg-type]
+    _record(rec, robot_, kind, ArcSpec(radius, angle, side, gear), ctrl)
 
 
 def circleRight(rob: object, *args: Any, control: str | None = None) -> None:
@@ -365,7 +438,11 @@ def synchronize(*robots: object) -> None:
             chosen.append(robot_.name)
     else:
         chosen = list(rec.robots)
-    rec.events.append(Sync(tuple(chosen), user_srcloc()))
+    if not chosen:
+        raise _fail("synchronize: there are no robots to synchronise yet; create them with robot(...) first")
+    _room_for_one_more(rec, "synchronize")
+    rec.synchronize_clocks(chosen)
+    rec.events.append(Sync(tuple(chosen), user_srcloc(calls=rec.calls)))
 
 
 def _speed(quantity: str, args: tuple[Any, ...]) -> None:
@@ -426,8 +503,9 @@ def referencePoint(col: object, x: object, y: object) -> None:
     rec.require_scene("referencePoint")
     if not isinstance(col, Color):
         raise _fail(f"referencePoint: the first argument must be a colour like color(255, 0, 0), not {_show(col)}")
+    _room_for_one_more(rec, "referencePoint")
     rec.reference_points.append(
-        ReferencePoint(col, _number(x, "x", "referencePoint"), _number(y, "y", "referencePoint"), user_srcloc())
+        ReferencePoint(col, _length(x, "x", "referencePoint"), _length(y, "y", "referencePoint"), user_srcloc())
     )
 
 
@@ -437,11 +515,13 @@ def forbiddenArea(name: object, col: object, x1: object, y1: object, x2: object,
     rec.require_scene("forbiddenArea")
     if not isinstance(name, str):
         raise _fail(f"forbiddenArea: the first argument is its name as text, not {_show(name)}")
+    _check_name(name, "forbiddenArea")
     if not isinstance(col, Color):
         raise _fail(f"forbiddenArea: the second argument must be a colour like color(192, 255, 192), not {_show(col)}")
-    coords = [_number(v, f"corner value {i + 1}", "forbiddenArea") for i, v in enumerate((x1, y1, x2, y2))]
+    coords = [_length(v, f"corner value {i + 1}", "forbiddenArea") for i, v in enumerate((x1, y1, x2, y2))]
     if coords[0] == coords[2] or coords[1] == coords[3]:
         raise _fail("forbiddenArea: the two corners must differ in both x and y (the area would be empty)")
+    _room_for_one_more(rec, "forbiddenArea")
     src: SrcLoc | None = user_srcloc()
     rec.forbidden_areas.append(ForbiddenArea(name, col, coords[0], coords[1], coords[2], coords[3], src=src))
 

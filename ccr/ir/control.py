@@ -7,21 +7,28 @@ physical limits.
 
 The interpretation in brief:
 
-* A string of n characters divides the *cruise* of the move into n intervals of equal time.
-  The start ramp (from standstill, or from the previous move's speed) comes before the first
-  interval and the end ramp (to standstill, or to the hand-over speed) after the last.
-* The speed between the ramps moves over a ladder of levels: level 0 is the move's standard
-  speed (its ``maxSpeed`` setting), and level l is ``standard * SPEED_STEP ** l``.  A ``+``
-  climbs one level during its interval (smoothly, over the whole interval), a ``-`` descends one
-  level, every other character holds.  Levels above what the robot can drive on the path are
-  clamped, with a ``limit`` warning.
+* A string of n characters divides the *whole* move into n intervals of equal time, the start
+  ramp (from standstill, or from the previous move's speed) and the end ramp (to standstill, or
+  to the hand-over speed) included: the start ramp lies at the beginning of the first interval,
+  the end ramp at the end of the last, and each character acts in what the ramps leave of its
+  interval.  So the same string looks the same on a short and on a long move.  Where a ramp
+  covers whole intervals (a long string on a short move), their change of level is made in the
+  first (last) interval the ramp leaves uncovered.
+* The speed moves over a ladder of levels, each :data:`SPEED_STEP` times faster than the one
+  below.  A ``+`` climbs one level during its interval (smoothly, over what is left of it), a
+  ``-`` descends one level, every other character holds.  ``maxSpeed`` is a maximum: the
+  string's highest level drives at the move's ``maxSpeed`` and every other level below it
+  (:meth:`ControlPlan.speeds`), so ``"++++"`` at ``maxSpeed(0.1)`` climbs from 0.041 to
+  0.1 m/s.  A move without a string cruises at ``maxSpeed``.  Where the path allows less than a
+  level (a tight circle) the level is clamped there, with a ``limit`` warning.
 * A leading ``!`` makes the start ramp use the physical maximum acceleration; a trailing ``!``
   makes the end ramp brake as hard as the robot can, as late as possible.  An inner ``!`` brakes
   to a standstill as hard as possible in the middle of its interval and starts again at once,
   back to the level it had (a "jump").
-* A leading ``=`` starts at the previous move's final speed (no start ramp from standstill); a
-  trailing ``=`` hands the speed over to the next move instead of stopping.  Both ends of a
-  hand-over must say ``=``; otherwise the ``=`` is ignored and the move starts or stops normally.
+* A leading ``=`` starts at the previous move's final speed (the start ramp goes from there to
+  the first level); a trailing ``=`` hands the speed over to the next move instead of stopping.
+  Both ends of a hand-over must say ``=``; otherwise the ``=`` is ignored and the move starts or
+  stops normally.
 * Apart from these roles the first and last characters are ordinary intervals (they hold).
 """
 
@@ -33,15 +40,15 @@ from typing import Literal
 
 #: Speed ratio between neighbouring levels: each ``+`` makes the robot 25 % faster, each ``-``
 #: divides its speed by 1.25.  A ratio (rather than a fixed step in m/s) means that ``"++--"``
-#: returns exactly to the standard speed, the speed never reaches zero however many ``-`` follow,
-#: and a string reads the same whatever the robot's standard speed.
+#: returns exactly to the speed it started at, the speed never reaches zero however many ``-``
+#: follow, and a string reads the same whatever the move's ``maxSpeed``.
 SPEED_STEP = 1.25
 
 StartMode = Literal["normal", "hard", "carry"]
 EndMode = Literal["normal", "hard", "handover"]
 IntervalKind = Literal["rise", "fall", "hold", "jump"]
 
-_KIND_OF = {"+": "rise", "-": "fall"}
+_KIND_OF: dict[str, IntervalKind] = {"+": "rise", "-": "fall"}
 
 
 def normalize_control(raw: object) -> str:
@@ -71,7 +78,8 @@ class ControlPlan:
     """What a (normalised) control string asks for, as data.
 
     ``intervals`` has one kind per character; ``levels[i]`` is the speed level at the end of
-    interval i (the level before the first interval is 0).  An unshaped move (no string) has no
+    interval i (the level before the first interval is :attr:`first_level`, 0 for a whole
+    string); :meth:`speeds` turns levels into m/s.  An unshaped move (no string) has no
     intervals and normal start and end.
     """
 
@@ -79,16 +87,38 @@ class ControlPlan:
     start: StartMode
     end: EndMode
     intervals: tuple[IntervalKind, ...]
+    #: The level before the first interval: 0 for a whole string; for a share of one (a gear
+    #: phase, see :meth:`split`) where that share starts on the whole string's ladder.
+    first_level: int = 0
+    #: The whole string's highest level, for a share of one (``None``: this string's own).
+    peak_level: int | None = None
 
     @property
     def levels(self) -> tuple[int, ...]:
-        """The level after each interval (0 = the move's standard speed)."""
+        """The level after each interval (the level before the first is :attr:`first_level`)."""
         out: list[int] = []
-        level = 0
+        level = self.first_level
         for kind in self.intervals:
             level += 1 if kind == "rise" else -1 if kind == "fall" else 0
             out.append(level)
         return tuple(out)
+
+    @property
+    def ladder(self) -> tuple[int, ...]:
+        """The level before the first interval and after each one."""
+        return (self.first_level, *self.levels)
+
+    @property
+    def peak(self) -> int:
+        """The string's highest level: the one that drives at the move's ``maxSpeed``."""
+        return max(self.ladder) if self.peak_level is None else self.peak_level
+
+    def speeds(self, max_speed: float) -> tuple[float, ...]:
+        """The speed (m/s) of every level of :attr:`ladder` for a move whose ``maxSpeed`` is
+        ``max_speed``: the highest level drives at ``max_speed``, each level below it
+        :data:`SPEED_STEP` times slower, so no level is ever above ``max_speed``."""
+        peak = self.peak
+        return tuple(max_speed * SPEED_STEP ** (level - peak) for level in self.ladder)
 
     @property
     def shapeless(self) -> bool:
@@ -104,7 +134,8 @@ class ControlPlan:
 
         A path with cusps stops between phases; each phase gets a contiguous part of the string
         (largest-remainder rounding), the start behaviour goes to the first phase, the end
-        behaviour to the last, and the ends at a cusp are normal.
+        behaviour to the last, and the ends at a cusp are normal.  Each share keeps its place on
+        the whole string's ladder of levels, so its speeds are those of the whole string.
         """
         if len(lengths) <= 1:
             return [self]
@@ -118,10 +149,12 @@ class ControlPlan:
             counts[i] += 1
         plans: list[ControlPlan] = []
         pos = 0
+        ladder = self.ladder
         for i, count in enumerate(counts):
             start: StartMode = self.start if i == 0 else "normal"
             end: EndMode = self.end if i == len(counts) - 1 else "normal"
-            plans.append(ControlPlan(self.text, start, end, self.intervals[pos : pos + count]))
+            share = self.intervals[pos : pos + count]
+            plans.append(ControlPlan(self.text, start, end, share, ladder[pos], self.peak))
             pos += count
         return plans
 
@@ -143,7 +176,7 @@ def parse_control(control: str | None) -> ControlPlan:
         if c == "!" and 0 < i < n - 1:
             kinds.append("jump")
         else:
-            kinds.append(_KIND_OF.get(c, "hold"))  # type: ignore[arg-type]
+            kinds.append(_KIND_OF.get(c, "hold"))
     start: StartMode = "hard" if text[0] == "!" else "carry" if text[0] == "=" else "normal"
     end: EndMode = "hard" if text[-1] == "!" else "handover" if text[-1] == "=" else "normal"
     return ControlPlan(text, start, end, tuple(kinds))
