@@ -164,21 +164,22 @@ class _Reader:
         barriers_json = self.get(data, "barriers", self.items)
         barriers = [self.barrier(i, b) for i, b in enumerate(barriers_json)]
         self.at.append("robots")
-        robots: list[RobotPlan] = []
-        times = sample_times(duration, dt)
+        parsed: list[tuple[RobotDecl, tuple[PlannedSegment, ...]]] = []
         for i, rj in enumerate(robots_json):
             self.at.append(str(i))
-            decl, segments = self.robot(rj)
-            robots.append(RobotPlan(decl, segments, evaluate_robot(decl, segments, times)))
+            parsed.append(self.robot(rj))
             self.at.pop()
         self.at.pop()
-        names = [rp.name for rp in robots]
+        names = [decl.name for decl, _ in parsed]
         if len(set(names)) != len(names):
             raise self.fail("two robots share a name")
         for pb in barriers:
             unknown = set(pb.barrier.robots) - set(names)
             if unknown:
                 raise self.fail(f"barrier names unknown robot(s) {', '.join(sorted(unknown))}")
+        barriers, duration = _exact_times(barriers, dict(parsed), duration)
+        times = sample_times(duration, dt)
+        robots = [RobotPlan(decl, segments, evaluate_robot(decl, segments, times)) for decl, segments in parsed]
         diagnostics = tuple(self.diagnostic(d) for d in data.get("diagnostics", []))
         return Plan(
             source=self.get(data, "source", self.text),
@@ -389,3 +390,30 @@ class _Reader:
             )
         except ValueError as exc:
             raise self.fail(str(exc)) from None
+
+
+def _exact_times(
+    barriers: list[PlannedBarrier], segments: dict[RobotDecl, tuple[PlannedSegment, ...]], duration: float
+) -> tuple[list[PlannedBarrier], float]:
+    """Barrier arrivals, releases and the show's end in full precision, from the segments' exact
+    times (the file's are rounded to microseconds for reading), as the scheduler computes them."""
+    by_name = {decl.name: segs for decl, segs in segments.items()}
+    ready: dict[tuple[str, int], float] = {}
+    exact: list[PlannedBarrier] = []
+    for pb in barriers:
+        arrivals = []
+        for robot, n in pb.barrier.after:
+            segs = by_name[robot]
+            if n > len(segs):
+                raise PlanFileError(
+                    f"barrier {pb.barrier.index} comes after segment {n} of {robot}, who has {len(segs)}"
+                )
+            arrivals.append((robot, ready.get((robot, n), segs[n - 1].t_end if n > 0 else 0.0)))
+        release = max((t for _, t in arrivals), default=0.0)
+        for robot, n in pb.barrier.after:
+            ready[(robot, n)] = release
+        exact.append(PlannedBarrier(pb.barrier, release, tuple(arrivals)))
+    ends = [ps.t_end for segs in by_name.values() for ps in segs] + [pb.t for pb in exact]
+    if not ends:
+        return exact, duration
+    return exact, max(ends)
