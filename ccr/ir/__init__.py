@@ -40,6 +40,7 @@ from ccr.ir.core import (
     Sync,
     WaitSpec,
     heading_difference,
+    named,
 )
 from ccr.ir.motion import Motion, Profile
 from ccr.ir.path import FloatArray, Path, PathPiece, PathSample
@@ -79,6 +80,7 @@ __all__ = [
     "Sync",
     "WaitSpec",
     "heading_difference",
+    "named",
     "normalize_control",
     "parse_control",
 ]

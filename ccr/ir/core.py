@@ -9,8 +9,9 @@ on the robot's right, whichever way it drives.  All types are frozen; use
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Protocol, TypeVar
 
 from ccr.diagnostics import Diagnostic, SrcLoc
 from ccr.ir.control import UNSHAPED, ControlPlan
@@ -348,7 +349,23 @@ class Script:
 
     def robot(self, name: str) -> RobotDecl:
         """The declaration of robot ``name``."""
-        for decl in self.robots:
-            if decl.name == name:
-                return decl
-        raise KeyError(name)
+        return named(self.robots, name)
+
+
+class _Named(Protocol):
+    @property
+    def name(self) -> str: ...
+
+
+NamedT = TypeVar("NamedT", bound=_Named)
+
+
+def named(items: Iterable[NamedT], name: str) -> NamedT:
+    """The item called ``name`` (robots are unique by name); ``KeyError`` naming it otherwise.
+
+    The one robot lookup of every stage: script, timeline and plan all find robots through it.
+    """
+    for item in items:
+        if item.name == name:
+            return item
+    raise KeyError(f"no robot named {name!r}")

@@ -26,6 +26,7 @@ from ccr.ir import (
     Segment,
     SegmentSpec,
     StraightSpec,
+    named,
 )
 
 PLAN_FORMAT = "ccr-plan"
@@ -116,10 +117,7 @@ class Plan:
 
     def robot(self, name: str) -> RobotPlan:
         """The plan of robot ``name``."""
-        for rp in self.robots:
-            if rp.name == name:
-                return rp
-        raise KeyError(name)
+        return named(self.robots, name)
 
     def to_json(self) -> dict[str, Any]:
         """The ``plan.json`` document (format ``ccr-plan``, version 1)."""

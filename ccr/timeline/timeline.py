@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import networkx as nx
 
 from ccr.diagnostics import Diagnostic
-from ccr.ir import Barrier, RobotDecl, Scene, Segment
+from ccr.ir import Barrier, RobotDecl, Scene, Segment, named
 
 
 @dataclass(frozen=True)
@@ -33,10 +33,7 @@ class Timeline:
 
     def robot(self, name: str) -> RobotDecl:
         """The declaration of robot ``name``."""
-        for decl in self.robots:
-            if decl.name == name:
-                return decl
-        raise KeyError(name)
+        return named(self.robots, name)
 
     @property
     def robot_names(self) -> tuple[str, ...]:
