@@ -6,10 +6,13 @@ import argparse
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic
+
+if TYPE_CHECKING:
+    from ccr.targets.mcap.show import Show
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 2, 3
 #: The path-fit cache that ``ccr compile`` fills with its default ``--out``: reusing it makes an
@@ -61,26 +64,19 @@ def layout_path(output: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``ccr export mcap``; returns the exit code."""
-    from ccr.compile import plan_of
     from ccr.targets.mcap.layout import layout_text
-    from ccr.targets.mcap.show import ShowInputError, read_json, show_of, with_executed
+    from ccr.targets.mcap.show import ShowInputError
     from ccr.targets.mcap.writer import write_mcap
 
     output = Path(args.output)
+    problem = _output_problem(args, output)
+    if problem:
+        # Checked before any work: an output must never replace the show it was made from.
+        print(f"ccr: error: {problem}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         start_ns = _start_ns(args.start) if args.start else 0
-        plan = plan_of(args.input, cache_dir=None if args.no_cache else DEFAULT_CACHE)
-        diagnostics = list(plan.diagnostics)
-        if args.verify:
-            from ccr.verify import verify
-
-            diagnostics.extend(verify(plan).diagnostics)
-        for d in diagnostics:
-            print(d.format(), file=sys.stderr)
-        executed = read_json(args.executed, "recording") if args.executed else None
-        show = show_of(plan, diagnostics)
-        if executed is not None:
-            show = with_executed(show, executed, args.executed)
+        show = _show(args)
     except CCRError as exc:
         for d in exc.diagnostics:
             print(d.format(), file=sys.stderr)
@@ -103,6 +99,38 @@ def run(args: argparse.Namespace) -> int:
             + ("" if args.no_layout else f"; layout {layout_path(output)}")
         )
     return EXIT_OK
+
+
+def _show(args: argparse.Namespace) -> Show:
+    """The plan (compiled or loaded), its findings printed, and the recording if one is given."""
+    from ccr.compile import plan_of
+    from ccr.targets.mcap.show import read_json, show_of, with_executed
+
+    plan = plan_of(args.input, cache_dir=None if args.no_cache else DEFAULT_CACHE)
+    diagnostics = list(plan.diagnostics)
+    if args.verify:
+        from ccr.verify import verify
+
+        diagnostics.extend(verify(plan).diagnostics)
+    for d in diagnostics:
+        print(d.format(), file=sys.stderr)
+    show = show_of(plan, diagnostics)
+    if args.executed:
+        show = with_executed(show, read_json(args.executed, "recording"), args.executed)
+    return show
+
+
+def _output_problem(args: argparse.Namespace, output: Path) -> str | None:
+    """Why the MCAP file or its layout cannot be written where asked (``None`` if they can)."""
+    from ccr.cli import output_path_problem
+
+    inputs = {"the input": Path(args.input)}
+    if args.executed:
+        inputs["the --executed recording"] = Path(args.executed)
+    outputs = {"-o": output}
+    if not args.no_layout:
+        outputs["the layout beside -o"] = layout_path(output)
+    return output_path_problem(inputs, outputs)
 
 
 def _start_ns(text: str) -> int:

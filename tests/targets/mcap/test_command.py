@@ -130,5 +130,20 @@ def test_unwritable_output_is_bad_input(plan_file: Path, tmp_path: Path, capsys:
     folder = tmp_path / "show.mcap"
     folder.mkdir()
     assert main(["export", "mcap", str(plan_file), "-o", str(folder), "-q"]) == 2
-    assert f"cannot write {folder}" in capsys.readouterr().err
+    assert f"-o {folder}: is a folder" in capsys.readouterr().err
     assert [p.name for p in tmp_path.iterdir() if p.name.endswith(".tmp")] == []
+
+
+@pytest.mark.parametrize("target", ["-o", "layout"])
+def test_an_output_never_replaces_the_plan(
+    target: str, plan_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``-o plan.json`` (or a -o whose layout would be plan.json) is refused before any work."""
+    before = plan_file.read_bytes()
+    out = plan_file if target == "-o" else tmp_path / "plan.mcap"
+    if target == "layout":
+        plan_file.rename(tmp_path / "plan.layout.json")
+        plan_file = tmp_path / "plan.layout.json"
+    assert main(["export", "mcap", str(plan_file), "-o", str(out), "-q"]) == 2
+    assert "would overwrite the input" in capsys.readouterr().err
+    assert plan_file.read_bytes() == before
