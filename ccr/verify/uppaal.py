@@ -33,10 +33,9 @@ from xml.sax.saxutils import escape
 from ccr.verify.stn import TimingNetwork
 
 if TYPE_CHECKING:
-    from ccr.schedule import Plan
     from ccr.verify.timing import Conflict
 
-__all__ = ["QUANTUM", "TAModel", "build_ta_model", "ta_model_of", "uppaal_xml"]
+__all__ = ["QUANTUM", "TAModel", "build_ta_model", "uppaal_xml"]
 
 #: Time quantum (s) of the exported integer clock bounds.
 QUANTUM = 0.01
@@ -270,12 +269,3 @@ def _entry_id(ident: str, locs: list[TALocation], k: int, ids: list[str]) -> str
     if loc.kind == "barrier":
         return f"{ident}_E{loc.barrier}"
     return ids[k]
-
-
-
-def ta_model_of(plan: Plan, drift: float, conflicts: Sequence[Conflict]) -> TAModel:
-    """The timed-automaton network of ``plan`` under ``drift`` that both exporters write."""
-    from ccr.verify.timing import build_network
-
-    net, _ = build_network(plan, drift)
-    return build_ta_model(net, conflicts)

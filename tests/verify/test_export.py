@@ -18,8 +18,8 @@ from ccr.compile import CompileResult, compile_file
 from ccr.schedule import load_plan
 from ccr.verify import Report, verify
 from ccr.verify.tchecker import tchecker_text
-from ccr.verify.timing import analyze_timing
-from ccr.verify.uppaal import ta_model_of, uppaal_xml
+from ccr.verify.timing import analyze_timing, build_network
+from ccr.verify.uppaal import build_ta_model, uppaal_xml
 
 HERE = Path(__file__).parent
 GOLDEN = HERE / "golden"
@@ -64,7 +64,7 @@ def _check_golden(name: str, text: str) -> None:
 def test_uppaal_structure(cross_sync: CompileResult, tmp_path: Path) -> None:
     rep = analyze_timing(cross_sync.plan, 0.05)
     out = tmp_path / "model.xml"
-    out.write_text(uppaal_xml(ta_model_of(cross_sync.plan, 0.05, rep.conflicts)))
+    out.write_text(uppaal_xml(build_ta_model(rep.network, rep.conflicts)))
     text = out.read_text()
     assert "flat-1_2.dtd" in text
     root = ET.parse(out).getroot()
@@ -93,7 +93,7 @@ def test_conflict_queries_and_labels(cross: CompileResult, tmp_path: Path) -> No
     rep = analyze_timing(cross.plan, 0.05)
     assert len(rep.conflicts) == 1
     xml_path, tck_path = tmp_path / "m.xml", tmp_path / "m.tck"
-    model = ta_model_of(cross.plan, 0.05, rep.conflicts)
+    model = build_ta_model(rep.network, rep.conflicts)
     xml_path.write_text(uppaal_xml(model))
     tck_path.write_text(tchecker_text(model))
     formulas = [q.findtext("formula") or "" for q in ET.parse(xml_path).getroot().iter("query")]
@@ -106,7 +106,7 @@ def test_conflict_queries_and_labels(cross: CompileResult, tmp_path: Path) -> No
 
 def test_tchecker_structure(cross_sync: CompileResult, tmp_path: Path) -> None:
     out = tmp_path / "model.tck"
-    out.write_text(tchecker_text(ta_model_of(cross_sync.plan, 0.05, ())))
+    out.write_text(tchecker_text(build_ta_model(build_network(cross_sync.plan, 0.05)[0], ())))
     text = out.read_text()
     decls = _parse_tchecker(text)
     assert decls["system"] == [["ccr_show"]]
