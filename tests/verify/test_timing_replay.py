@@ -307,10 +307,10 @@ def _pairs(show: Show) -> list[tuple[str, str]]:
 def _in_window(rep: Replay, r: str, c: Conflict) -> npt.NDArray[np.bool_]:
     """Where robot ``r``'s pose stands for a planned time inside the conflict's window.
 
-    A conflict with a robot at rest after its last move has no finite end, and the analysis then
-    reports ``t_end == t_start``: such a window is open to the end of the show.
+    A conflict with a robot at rest after its last move lasts until the show's latest end, which
+    the analysis reports as ``t_end``; a window that still collapsed would be a regression.
     """
-    end = c.t_end if c.t_end > c.t_start else math.inf
+    end = c.t_end
     return (rep.planned_hi[r] >= c.t_start - WINDOW_SLACK) & (rep.planned_lo[r] <= end + WINDOW_SLACK)
 
 

@@ -191,7 +191,9 @@ def _measure(
         min_drift=scale * base,
         witness=closest.witness,
         t_start=t_start,
-        t_end=t_end if math.isfinite(t_end) else t_start,
+        # A robot at rest after its last move is in the place until the show ends: the window
+        # then closes at the latest the show can end under drift, not where it opened.
+        t_end=t_end if math.isfinite(t_end) else max(net.latest.finish, t_start),
         sync_after=sync_after,
         sync_before=(second, before_seg),
     )
