@@ -43,6 +43,8 @@ EXIT_VERIFY_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 3
 EXIT_INTERRUPTED = 130
+#: What a shell reports for a process killed by SIGPIPE: the reader of the output went away.
+EXIT_BROKEN_PIPE = 141
 
 #: The sensible ranges of the numeric flags (docs/decisions.md): a sample period from a millisecond
 #: to a second, a clearance of at most ten metres (beyond it every pair of robots collides, and
@@ -532,6 +534,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except ChildEndedError as exc:
         return _child_ended(exc)
+    except BrokenPipeError:
+        # `ccr ... | head`: whoever read the output has stopped reading. That is not CCR failing;
+        # point stdout at /dev/null so the interpreter's final flush cannot raise again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
     except Exception as exc:  # a bug in CCR: say so plainly, keep the trace for the report
         print(
             f"ccr: internal error: {type(exc).__name__}: {exc}\n"

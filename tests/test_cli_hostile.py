@@ -373,3 +373,18 @@ def test_with_threads_running_the_worker_is_spawned(
     spawned = json.loads((show_dir / "spawned" / "plan.json").read_text(encoding="utf-8"))
     forked = json.loads((show_dir / "old" / "plan.json").read_text(encoding="utf-8"))
     assert spawned["robots"] == forked["robots"]
+
+
+def test_output_into_a_closed_pipe_is_not_an_internal_error(tmp_path: Path) -> None:
+    """`ccr verify plan.json | head -1`: the reader leaves early; CCR exits quietly, not with "a bug"."""
+    (tmp_path / "show.py").write_text(ROBOT + "move(nille, 1)\n", encoding="utf-8")
+    assert subprocess.run([sys.executable, "-m", "ccr.cli", "compile", "show.py", "-q"], cwd=tmp_path, env=_env(),
+                          capture_output=True, timeout=120, check=False).returncode == 0
+    with subprocess.Popen([sys.executable, "-m", "ccr.cli", "verify", "out/plan.json"], cwd=tmp_path, env=_env(),
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+        assert proc.stdout is not None and proc.stderr is not None
+        proc.stdout.close()  # the reader is gone before CCR prints its summary
+        err = proc.stderr.read().decode()
+        code = proc.wait(timeout=120)
+    assert code in (0, 141), err
+    assert "internal error" not in err and "Traceback" not in err, err
