@@ -46,15 +46,7 @@ class Profile:
     def from_jerks(jerk_pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
         """The profile of constant-jerk pieces ``(duration, jerk)`` starting at zero acceleration,
         the acceleration carried continuously from piece to piece."""
-        pieces: list[ProfilePiece] = []
-        acc = 0.0
-        for duration, jerk in jerk_pieces:
-            pieces.append((float(duration), acc, float(jerk)))
-            acc += jerk * duration
-            if abs(acc) < 1e-12:
-                # Pieces are built to return to zero acceleration; drop the rounding residue.
-                acc = 0.0
-        return Profile(tuple(pieces), float(v0), float(length))
+        return Profile(with_accelerations(jerk_pieces), float(v0), float(length))
 
     @staticmethod
     def still(duration: float) -> Profile:
@@ -79,6 +71,20 @@ class Profile:
     def to_json(self) -> dict[str, object]:
         """The plan's ``profile`` object: exact, so floats are written in full."""
         return {"v0": self.v0, "length": self.length, "pieces": [list(p) for p in self.pieces]}
+
+
+def with_accelerations(jerk_pieces: Sequence[tuple[float, float]]) -> tuple[ProfilePiece, ...]:
+    """Constant-jerk pieces ``(duration, jerk)`` from zero acceleration as profile pieces, the
+    acceleration carried continuously from piece to piece."""
+    pieces: list[ProfilePiece] = []
+    acc = 0.0
+    for duration, jerk in jerk_pieces:
+        pieces.append((float(duration), acc, float(jerk)))
+        acc += jerk * duration
+        if abs(acc) < 1e-12:
+            # Pieces are built to return to zero acceleration; drop the rounding residue.
+            acc = 0.0
+    return tuple(pieces)
 
 
 def _knots(

@@ -17,6 +17,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from ccr.ir import FloatArray
+from ccr.ir.motion import evaluate_pieces, with_accelerations
 
 #: One constant-jerk piece: (duration s, jerk m/s^3).
 JerkPiece = tuple[float, float]
@@ -141,50 +142,12 @@ def ruckig_pieces(
     return pieces
 
 
-Knots = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
-
-
-def knots(pieces: Sequence[JerkPiece], v0: float) -> Knots:
-    """Times, progress, speed, acceleration and jerk at the start of every constant-jerk piece
-    (starting at s=0, v=v0, a=0); one more knot than pieces closes the last one."""
-    n = len(pieces)
-    tk = np.zeros(n + 1)
-    sk = np.zeros(n + 1)
-    vk = np.zeros(n + 1)
-    ak = np.zeros(n + 1)
-    jk = np.zeros(n + 1)
-    vk[0] = v0
-    for i, (d, j) in enumerate(pieces):
-        jk[i] = j
-        tk[i + 1] = tk[i] + d
-        sk[i + 1] = sk[i] + vk[i] * d + ak[i] * d * d / 2.0 + j * d**3 / 6.0
-        vk[i + 1] = vk[i] + ak[i] * d + j * d * d / 2.0
-        ak[i + 1] = ak[i] + j * d
-        if abs(ak[i + 1]) < 1e-12:
-            # Pieces are built to return to zero acceleration; drop the rounding residue.
-            ak[i + 1] = 0.0
-    return tk, sk, vk, ak, jk
-
-
-def at_times(kn: Knots, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """(s, v, a) at times ``t`` from the knots of constant-jerk pieces."""
-    tk, sk, vk, ak, jk = kn
-    n = tk.size - 1
-    idx = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, max(n - 1, 0))
-    u = t - tk[idx]
-    jt = jk[idx]
-    s = sk[idx] + vk[idx] * u + ak[idx] * u * u / 2.0 + jt * u**3 / 6.0
-    v = vk[idx] + ak[idx] * u + jt * u * u / 2.0
-    a = ak[idx] + jt * u
-    return s, v, a
-
-
 def sample_pieces(pieces: Sequence[JerkPiece], v0: float) -> tuple[FloatArray, FloatArray]:
     """(s, v) at every piece boundary and every millisecond between: for checks against limits."""
-    kn = knots(pieces, v0)
-    tk = kn[0]
+    full = with_accelerations(pieces)
+    tk = np.concatenate([[0.0], np.cumsum([p[0] for p in full])])
     t = np.union1d(np.arange(0.0, tk[-1], 0.001), tk)
-    s, v, _ = at_times(kn, t)
+    s, v, _ = evaluate_pieces(full, v0, t)
     return s, v
 
 
