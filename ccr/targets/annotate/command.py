@@ -7,10 +7,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ccr.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK
 from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic_bytes
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 2, 3
 #: The path-fit cache that ``ccr compile`` fills with its default ``--out``.
 DEFAULT_CACHE = Path("out") / ".ccr-cache"
 

@@ -9,11 +9,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ccr.cli import EXIT_BAD_INPUT, EXIT_OK
 from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic
-
-EXIT_OK = 0
-EXIT_BAD_INPUT = 2
 
 
 def add_parser(subparsers: Any) -> None:

@@ -8,13 +8,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ccr.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK
 from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic
 
 if TYPE_CHECKING:
     from ccr.targets.mcap.show import Show
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 2, 3
 #: The path-fit cache that ``ccr compile`` fills with its default ``--out``: reusing it makes an
 #: export right after a compile cost no fitting.
 DEFAULT_CACHE = Path("out") / ".ccr-cache"
