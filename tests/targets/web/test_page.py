@@ -205,6 +205,22 @@ def test_playing_line_is_highlighted(page: Any, show: Path) -> None:
     assert str(seg["src"]["line"]) in lines
 
 
+def test_scrolled_script_keeps_its_file_name_readable(page: Any) -> None:
+    """The sticky file name stays on top of the lines scrolled under it (each line is its own
+    stacking context, so without a z-index the lines painted over the name)."""
+    page.evaluate("() => { document.querySelector('#script').scrollTop = 300; }")
+    on_top = page.evaluate(
+        """() => {
+            const name = document.querySelector('#script .file');
+            const box = name.getBoundingClientRect();
+            const hit = document.elementFromPoint(box.left + box.width / 2, box.top + box.height / 2);
+            return hit === name || name.contains(hit);
+        }"""
+    )
+    assert page.evaluate("() => document.querySelector('#script').scrollTop") > 0
+    assert on_top
+
+
 def test_live_poses_are_drawn_as_ghosts(page: Any, viewer: Viewer, show: Path) -> None:
     doc = _plan_doc(show)
     dt = doc["dt"]
