@@ -300,8 +300,15 @@ class PoseFilter(object):
         self.gyro_zero = 0.0  # math heading (rad) at gyro angle 0, drift removed
         self.gyro_drift = 0.0  # deg the gyro has counted without the robot turning
         self.gyro_bias = 0.0  # deg/s, learnt while still
-        self.bias_angle = 0.0  # deg gathered while still
-        self.bias_time = 0.0  # s still
+        # Until the robot first moves, the gyro's zero follows the estimate (the initial pose).
+        self.gyro_anchored = False
+        # The bias is the slope of a straight line through the gyro's readings while the robot
+        # stands: each standstill its own intercept, one slope for all (forgotten slowly). The
+        # pooled sums are the past standstills'; the window sums the current one's (times from
+        # its start, so the sums stay small).
+        self.bias_sxx = 0.0  # s^2
+        self.bias_sxy = 0.0  # deg s
+        self.window = None  # type: Optional[List[float]]  # [start, drift at start, n, St, Sg, Stt, Stg]
         self.still_time = 0.0
         self.history = []  # type: List[Tuple[float, float, float, float]]
         self.fixes_used = 0
@@ -328,26 +335,27 @@ class PoseFilter(object):
         dtheta = (dr - dl) / table.track_width
         alpha = 0.0
         if gyro_deg is not None and self.gyro is not None:
-            raw = gyro_deg - self.gyro
             self.gyro = gyro_deg
             self.still_time = self.still_time + dt if wheels_still else 0.0
             if self.still_time > g["still_time"]:
-                # No encoder count for a while: the robot stands, so whatever the gyro counts is
-                # drift.  (A single period without a count is only a slow wheel.)
-                self.gyro_drift += raw
-                if self.still_time > 1.0:
-                    # Whole-degree counts: the bias is the angle gathered over all still time
-                    # (slowly forgotten, since it drifts), not an average of per-period rates.
-                    keep = math.exp(-dt / g["gyro_bias_time"])
-                    self.bias_angle = keep * self.bias_angle + raw
-                    self.bias_time = keep * self.bias_time + dt
-                    if self.bias_time > 1.0:
-                        self.gyro_bias = self.bias_angle / self.bias_time
+                # No encoder count for a while: the robot stands, so the gyro's readings lie on
+                # a line whose slope is the bias.  (A single period without a count is only a
+                # slow wheel.)
+                turned = self._stand(now, dt, gyro_deg)
+                if not self.gyro_anchored:
+                    # Before the show the heading is the initial pose's: the gyro's zero is
+                    # placed by the readings' average, not by one whole-degree reading.
+                    self.gyro_zero = self.theta + dtheta + math.radians(turned)
             else:
+                self._close_window()
                 self.gyro_drift += self.gyro_bias * dt
-            gyro_theta = self.gyro_zero - math.radians(gyro_deg - self.gyro_drift)
-            alpha = min(1.0, dt / g["gyro_time"])
-            dtheta += alpha * wrap(gyro_theta - (self.theta + dtheta))
+                turned = gyro_deg - self.gyro_drift
+                if not wheels_still:
+                    self.gyro_anchored = True
+            if self.gyro_anchored:
+                gyro_theta = self.gyro_zero - math.radians(turned)
+                alpha = min(1.0, dt / g["gyro_time"])
+                dtheta += alpha * wrap(gyro_theta - (self.theta + dtheta))
         mid = self.theta + 0.5 * dtheta
         c, s = math.cos(mid), math.sin(mid)
         self.x += ds * c
@@ -356,6 +364,62 @@ class PoseFilter(object):
         if self.with_covariance:
             self._propagate(ds, c, s, dl, dr, alpha)
         self._remember(now)
+
+    def _stand(self, now, dt, gyro_deg):
+        # type: (float, float, float) -> float
+        """One period standing still: learn the bias; the angle (deg) the gyro says was turned.
+
+        Each reading is a whole degree (plus noise), so neither one reading nor the angle counted
+        between two of them says much; a least-squares line through every reading of the
+        standstill does.  While the robot stands the drift advances with the fitted slope from
+        the standstill's start, and the angle turned is the line's value at that start less the
+        drift then: it does not move while the robot does not, and carries no single reading's
+        rounding into the next move.
+        """
+        g = self.gains
+        keep = math.exp(-dt / g["gyro_bias_time"])
+        self.bias_sxx *= keep
+        self.bias_sxy *= keep
+        w = self.window
+        if w is None:
+            w = self.window = [now, self.gyro_drift, 0.0, 0.0, 0.0, 0.0, 0.0]
+        t = now - w[0]
+        w[2] += 1.0
+        w[3] += t
+        w[4] += gyro_deg
+        w[5] += t * t
+        w[6] += t * gyro_deg
+        sxx, sxy = self._window_sums()
+        if self.bias_sxx + sxx > 0.0:
+            self.gyro_bias = (self.bias_sxy + sxy) / (self.bias_sxx + sxx)
+        self.gyro_drift = w[1] + self.gyro_bias * t
+        mean_t, mean_g = w[3] / w[2], w[4] / w[2]
+        return mean_g - self.gyro_bias * mean_t - w[1]
+
+    def _window_sums(self):
+        # type: () -> Tuple[float, float]
+        """The current standstill's centred sums (S_tt, S_tg) of the bias line."""
+        w = self.window
+        if w is None or w[2] < 2.0:
+            return 0.0, 0.0
+        n = w[2]
+        return w[5] - w[3] * w[3] / n, w[6] - w[3] * w[4] / n
+
+    def _close_window(self):
+        # type: () -> None
+        """The robot moves again: the standstill's readings join the pooled bias line."""
+        if self.window is not None:
+            sxx, sxy = self._window_sums()
+            self.bias_sxx += sxx
+            self.bias_sxy += sxy
+            self.window = None
+
+    def place(self, x, y, theta):
+        # type: (float, float, float) -> None
+        """The robot stands at (x, y, theta) (a rehearsal's start): the gyro agrees from now on."""
+        if self.gyro is not None:
+            self.gyro_zero += wrap(theta - self.theta)
+        self.x, self.y, self.theta = x, y, theta
 
     def _propagate(self, ds, c, s, dl, dr, alpha):
         # type: (float, float, float, float, float, float) -> None
@@ -567,7 +631,7 @@ class Controller(object):
             x, y, theta, _v, _w = self.table.reference(holds[start - 1].t if barrier is not None else self.tau)
         else:
             x, y, theta = pose[0], pose[1], compass_to_math(pose[2])
-        self.filter.x, self.filter.y, self.filter.theta = x, y, theta
+        self.filter.place(x, y, theta)
 
     def prepare(self, now, left_deg, right_deg, gyro_deg=None):
         # type: (float, float, float, Optional[float]) -> Command
