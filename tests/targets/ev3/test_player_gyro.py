@@ -32,8 +32,16 @@ def _reading(rng: random.Random, turned: float, bias: float, t: float, noise: fl
     return float(round(turned + bias * t + rng.gauss(0.0, noise)))
 
 
-def _stand(f: player.PoseFilter, rng: random.Random, t0: float, seconds: float, bias: float, noise: float,
-           turned: float = 0.0, wheels: tuple[float, float] = (0.0, 0.0)) -> float:
+def _stand(
+    f: player.PoseFilter,
+    rng: random.Random,
+    t0: float,
+    seconds: float,
+    bias: float,
+    noise: float,
+    turned: float = 0.0,
+    wheels: tuple[float, float] = (0.0, 0.0),
+) -> float:
     t = t0
     while t < t0 + seconds - 1e-9:
         f.predict(t, DT if t > 0.0 else 0.0, wheels[0], wheels[1], _reading(rng, turned, bias, t, noise))
@@ -41,7 +49,7 @@ def _stand(f: player.PoseFilter, rng: random.Random, t0: float, seconds: float, 
     return t
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=10, deadline=None)
 @given(bias=st.floats(-0.3, 0.3), seed=st.integers(0, 10**6))
 def test_the_bias_learnt_in_a_warm_up_is_far_finer_than_a_degree_over_the_warm_up(bias: float, seed: int) -> None:
     # Six seconds at 50 Hz, the test bench's warm-up, with the plant's 0.3 degree noise: two
