@@ -78,10 +78,6 @@ def _finish(proc: subprocess.Popen[str], harness: SysfsPlant, timeout: float) ->
             replace(ENCODER_VISIBLE, gyro_bias=0.3, gyro_noise=0.3),
             {"Bot": {"gyro_port": "2", "controller": {"gyro_warmup": 6.0}}},
             id="gyro",
-            # Slow: .ci/run's ev3 block runs it with the slow tests, on a quiet machine. In the
-            # full suite, after hundreds of other tests, it missed its marks by 2.1 deg and
-            # 2.3 cm in two fresh-clone runs (the gyro filter's weakness, open since issue 9).
-            marks=pytest.mark.slow,
         ),
     ],
 )
@@ -109,16 +105,11 @@ def test_player_ends_every_stop_on_its_mark(
     # (and, independent of real time, for the in-process simulator's properties); a starved run
     # must still end within twice that.
     mark_m, mark_deg = (0.02, 2.0) if starved else (0.01, 1.0)
-    if settings:
-        # The EV3 gyro reports whole degrees and drifts; fusing it trades the encoders' exact
-        # heading on this plant (whose errors the encoders see) for one within about a degree of
-        # quantisation and residual bias, which a settle turns into up to ~2 cm at the mark (seen
-        # 1.8 cm). The 1 cm / 1 degree goal is the encoders' case; the gyro's is a known weakness
-        # of the filter (see the closing note of issue 9).
-        # The heading adds the gyro's whole-degree quantisation on top: 2.1 degrees was seen once
-        # in a fresh-clone .ci/run on an unstarved loop, so the gyro's heading bound is 2.5x.
-        mark_m *= 2.0
-        mark_deg *= 2.5
+    # The gyro variant is held to the encoders' bounds. The EV3 gyro reports whole degrees and
+    # drifts; the player learns its bias as a line through every reading at standstill and
+    # never takes one rounded reading as the truth, so fusing it costs a few tenths of a degree
+    # here (20 runs each, quiet and with two busy loops beside: at most 0.5 deg and 0.35 cm).
+    # A bias taken from two readings' difference used to miss by up to 3 deg and 2.6 cm.
     settled = [(r["t"], r["settled"]) for r in records if r["settled"] is not None]
     segments = plan["robots"][0]["segments"]
     assert [s for _t, s in settled] == list(range(len(segments)))
