@@ -76,11 +76,11 @@ def main() -> None:
                 flush=True,
             )
         if rows:
-            p, h = [r[0] for r in rows], [r[1] for r in rows]
+            positions, headings = [r[0] for r in rows], [r[1] for r in rows]
             print(
                 f"{args.variant}, load {args.load}, {len(rows)} runs ({sum(r[2] for r in rows)} starved): "
-                f"position median {statistics.median(p) * 100:.2f} cm, worst {max(p) * 100:.2f} cm; "
-                f"heading median {statistics.median(h):.2f} deg, worst {max(h):.2f} deg"
+                f"position median {statistics.median(positions) * 100:.2f} cm, worst {max(positions) * 100:.2f} cm; "
+                f"heading median {statistics.median(headings):.2f} deg, worst {max(headings):.2f} deg"
             )
     finally:
         for b in busy:
