@@ -281,6 +281,10 @@ class Conductor:
             for r in plan["robots"]
             if r["name"] not in tables
         }
+        #: Each robot's planned end (s of plan time): when its ``done`` is due.
+        self._ends = {
+            r["name"]: max([float(seg["t_end"]) for seg in r["segments"]], default=0.0) for r in plan["robots"]
+        }
         self.start_at: float | None = None
         self._go = False
         self._lost_any = False
@@ -604,7 +608,7 @@ class Conductor:
             return None
         if not self._lost_any:
             self._release_ready()
-        return self._ending()
+        return self._overdue(now) or self._ending()
 
     def _start(self) -> None:
         worst = max((r.result.rtt or 0.0) for r in self.robots.values())
@@ -702,26 +706,82 @@ class Conductor:
         return None
 
     def _lose(self, robot: _Robot, why: str) -> ShowResult | None:
-        if robot.result.lost is not None or self._stopping is not None:
+        if not self._mark_lost(robot, why):
             return None
+        return self._after_loss([robot])
+
+    def _mark_lost(
+        self, robot: _Robot, why: str, barrier: int | None = None, data: dict[str, Any] | None = None
+    ) -> bool:
+        """Declare ``robot`` lost and stop it; False when it is not to be lost (already, done, stopping)."""
+        if robot.result.lost is not None or self._stopping is not None:
+            return False
         if robot.result.done:
-            return None  # a robot that has finished may hang up
+            return False  # a robot that has finished may hang up
         robot.result.lost = why
         self._lost_any = True
         self._log(f"ccr: lost {robot.result.name} ({robot.result.address}): {why}")
-        self._publish("lost", robot.result.name, data={"reason": why})
+        self._publish("lost", robot.result.name, barrier, {"reason": why, **(data or {})})
         if robot.link is not None:
             # If it is still there at all, it must not drive on: stop it (it also stops by itself
             # when it hears nothing for 0.3 s).
             self._send(robot, "stop", reason=f"lost: {why}")
+        return True
+
+    def _after_loss(self, robots: list[_Robot]) -> ShowResult | None:
+        """The stage file's ``[safety] lost_robot`` once ``robots`` are lost."""
+        first = robots[0]
         if self.start_at is None:
             self._stop_all("stop", "setup failed")
-            return self._result("setup-failed", f"{robot.result.name} ({robot.result.address}): {why}")
+            return self._result("setup-failed", f"{first.result.name} ({first.result.address}): {first.result.lost}")
         if self.stage.lost_robot == "stop-all":
-            self._stop_all("stop", f"{robot.result.name} was lost")
+            names = ", ".join(r.result.name for r in robots)
+            self._stop_all("stop", f"{names} {'was' if len(robots) == 1 else 'were'} lost")
             return self._result("lost", self._lost_reason())
         self._log("ccr: hold-at-barrier: the others play on to their next barrier and hold there")
         return None
+
+    def _overdue(self, now: float) -> ShowResult | None:
+        """Give up on the robots that are ``[safety] late_margin`` past the plan (lost, named).
+
+        A robot's next barrier is late once the margin has passed since the latest planned arrival
+        of its participants (shifted, as the show clock is, by the waits at the barriers before):
+        the barrier would be released by then in any show that can still go on. A robot past its
+        barriers is late once the margin has passed since its planned end without its ``done``.
+        Only a robot that has not arrived is late: one that waits at a barrier waits for the others.
+        """
+        if self.start_at is None or self._stopping is not None:
+            return None
+        margin = self.stage.late_margin
+        late: list[tuple[_Robot, str, int | None, dict[str, Any]]] = []
+        for name, robot in self.robots.items():
+            if robot.result.lost is not None or robot.result.done or not robot.ready:
+                continue
+            bar = next((b for b in self.barriers if b.released is None and name in b.participants), None)
+            if bar is not None:
+                if bar.index in robot.arrived:
+                    continue
+                expected = max(
+                    t + self._delay_of(p, bar.index) for p, t in self._planned_arrivals[bar.index].items()
+                )
+                overdue = now - (self.start_at + expected)
+                if overdue > margin:
+                    where = f" (line {bar.line})" if bar.line else ""
+                    why = (f"late: not at barrier {bar.index}{where} {overdue:.1f} s after the latest planned "
+                           f"arrival there ({expected:.2f} s of show time)")
+                    late.append((robot, why, bar.index, {"late": True, "line": bar.line}))
+                continue
+            end = self._ends[name] + self._delay_of(name, len(self.barriers))
+            overdue = now - (self.start_at + end)
+            if overdue > margin:
+                why = f"late: not done {overdue:.1f} s after its planned end ({end:.2f} s of show time)"
+                late.append((robot, why, None, {"late": True}))
+        lost = []
+        for robot, why, barrier, data in late:
+            why += f"; given up after [safety] late_margin = {margin:g} s"
+            if self._mark_lost(robot, why, barrier, data):
+                lost.append(robot)
+        return self._after_loss(lost) if lost else None
 
     def _lost_reason(self) -> str:
         lost = [r for r in self.robots.values() if r.result.lost is not None]

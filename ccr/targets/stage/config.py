@@ -46,6 +46,7 @@ else:  # pragma: no cover -- Python 3.10 has no tomllib; tomli is the same parse
 from ccr.targets.ev3 import player
 
 __all__ = [
+    "DEFAULT_LATE_MARGIN",
     "DEFAULT_SILENCE",
     "LOST_ROBOT_POLICIES",
     "OSC_DEFAULT_ADDRESSES",
@@ -67,6 +68,14 @@ DEFAULT_SILENCE = 0.3
 #: ``[safety] silence`` may lie here (s): never below a heartbeat; a larger one only for a
 #: simulated stage on a busy computer, where a player process may be starved for a moment.
 SILENCE_RANGE = (0.1, 10.0)
+#: How long (s) past its plan a robot may be before the conductor gives up on it (``[safety]
+#: late_margin``): past the latest planned arrival at a barrier it has not reached, or past its
+#: planned end without its ``done``.  15 s is more than a healthy robot can be late: the player
+#: itself gives up settling on a mark after 2 x 4 s (``settle_hold_timeout``) and moves on, and
+#: the lateness of one stretch resets at every release; a robot later than that is stuck (a wheel
+#: blocked, a motor unplugged) while its player goes on talking, and would hold the show forever.
+DEFAULT_LATE_MARGIN = 15.0
+LATE_MARGIN_RANGE = (1.0, 3600.0)
 #: The OSC addresses show control sends unless the stage file names others.
 OSC_DEFAULT_ADDRESSES = {
     "go": "/ccr/go",
@@ -127,6 +136,8 @@ class StageConfig:
     #: s without a valid message before the conductor declares a robot lost (the protocol's 0.3 s;
     #: the players keep their own 0.3 s whatever this says).
     silence: float = 0.3
+    #: s past the plan before a robot that has not arrived (or is not done) is given up as lost.
+    late_margin: float = DEFAULT_LATE_MARGIN
 
 
 def parse_address(text: object) -> tuple[str, int]:
@@ -280,7 +291,7 @@ def load_stage(path: str | os.PathLike[str], read_key_file: bool = True) -> Stag
         line = check.where.line("key")
         key = read_key(key_path, f"{stage_path}:{line}: key" if line else f"{stage_path}: key")
     robots = _robots(check, top)
-    lost_robot, silence = _safety(check, top)
+    lost_robot, silence, late_margin = _safety(check, top)
     return StageConfig(
         path=stage_path,
         key_path=key_path,
@@ -290,6 +301,7 @@ def load_stage(path: str | os.PathLike[str], read_key_file: bool = True) -> Stag
         lost_robot=lost_robot,
         live=_live(check, top),
         silence=silence,
+        late_margin=late_margin,
     )
 
 
@@ -350,8 +362,8 @@ def _osc(check: _Checker, top: dict[str, Any]) -> OscConfig | None:
     return OscConfig(listen=listen, addresses=addresses, send_targets=targets)
 
 
-def _safety(check: _Checker, top: dict[str, Any]) -> tuple[str, float]:
-    safety = check.table(top, ("safety",), ("lost_robot", "silence"))
+def _safety(check: _Checker, top: dict[str, Any]) -> tuple[str, float, float]:
+    safety = check.table(top, ("safety",), ("lost_robot", "silence", "late_margin"))
     policy = safety.get("lost_robot", "stop-all")
     if policy not in LOST_ROBOT_POLICIES:
         raise check.fail(
@@ -363,7 +375,14 @@ def _safety(check: _Checker, top: dict[str, Any]) -> tuple[str, float]:
         raise check.fail(
             ("safety", "silence"), f"must be a number of seconds from {low:g} to {high:g} (default {DEFAULT_SILENCE:g})"
         )
-    return str(policy), float(silence)
+    margin = safety.get("late_margin", DEFAULT_LATE_MARGIN)
+    low, high = LATE_MARGIN_RANGE
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not low <= margin <= high:
+        raise check.fail(
+            ("safety", "late_margin"),
+            f"must be a number of seconds from {low:g} to {high:g} (default {DEFAULT_LATE_MARGIN:g})",
+        )
+    return str(policy), float(silence), float(margin)
 
 
 def _live(check: _Checker, top: dict[str, Any]) -> LiveConfig:
@@ -384,6 +403,7 @@ def _live(check: _Checker, top: dict[str, Any]) -> LiveConfig:
 def write_stage(
     path: Path, key_path: Path, robots: dict[str, tuple[str, int]], lost_robot: str = "stop-all",
     osc_listen: tuple[str, int] | None = None, silence: float | None = None,
+    late_margin: float | None = None,
 ) -> None:
     """Write a stage file (for ``--simulate`` and tests); ``load_stage`` reads it back."""
     from ccr.fileio import write_atomic
@@ -396,6 +416,8 @@ def write_stage(
     lines += ["[safety]", f"lost_robot = {_quote(lost_robot)}"]
     if silence is not None:
         lines.append(f"silence = {silence!r}")
+    if late_margin is not None:
+        lines.append(f"late_margin = {late_margin!r}")
     lines.append("")
     write_atomic(path, "\n".join(lines))
 

@@ -125,6 +125,8 @@ class SimulatedStage:
     osc_listen: tuple[str, int] | None = None
     #: The stage file's ``[safety] silence``: the conductor's limit before a robot is lost.
     silence: float | None = SIMULATED_SILENCE
+    #: The stage file's ``[safety] late_margin`` (None: the default).
+    late_margin: float | None = None
     robots: dict[str, SimulatedRobot] = field(default_factory=dict, init=False)
     stage_file: Path = field(default=Path(), init=False)
     key_file: Path = field(default=Path(), init=False)
@@ -201,6 +203,7 @@ class SimulatedStage:
             lost_robot=self.lost_robot,
             osc_listen=self.osc_listen,
             silence=self.silence,
+            late_margin=self.late_margin,
         )
         self.stage_file = base / "stage.toml"
 

@@ -64,16 +64,16 @@ def test_a_full_stage_file(tmp_path: Path) -> None:
 def test_defaults_of_a_minimal_stage_file(tmp_path: Path) -> None:
     stage = load_stage(_stage(tmp_path, 'key = "show.key"\n[robots.A]\naddress = "127.0.0.1:5000"\n'))
     assert stage.osc is None and stage.lost_robot == "stop-all" and stage.live.url is None
-    assert stage.silence == 0.3
+    assert stage.silence == 0.3 and stage.late_margin == 15.0
 
 
 def test_written_stage_files_read_back(tmp_path: Path) -> None:
     key = new_key(tmp_path / "show.key")
     write_stage(tmp_path / "s.toml", key, {"A": ("127.0.0.1", 5001), "B": ("::1", 5002)}, "hold-at-barrier",
-                ("127.0.0.1", 9000), silence=1.5)
+                ("127.0.0.1", 9000), silence=1.5, late_margin=4.5)
     stage = load_stage(tmp_path / "s.toml")
     assert {n: (r.host, r.port) for n, r in stage.robots.items()} == {"A": ("127.0.0.1", 5001), "B": ("::1", 5002)}
-    assert stage.lost_robot == "hold-at-barrier" and stage.silence == 1.5
+    assert stage.lost_robot == "hold-at-barrier" and stage.silence == 1.5 and stage.late_margin == 4.5
     assert stage.osc is not None and stage.osc.listen == ("127.0.0.1", 9000)
 
 
@@ -95,6 +95,9 @@ def test_written_stage_files_read_back(tmp_path: Path) -> None:
         ('key = "show.key"\n[robots.A]\naddress = "h:1"\n[safety]\nsilence = 0.01\n',
          "stage.toml:5: safety.silence: must be a number of seconds from 0.1 to 10"),
         ('key = "show.key"\n[robots.A]\naddress = "h:1"\n[safety]\nsilence = "long"\n', "safety.silence: must be"),
+        ('key = "show.key"\n[robots.A]\naddress = "h:1"\n[safety]\nlate_margin = 0.5\n',
+         "stage.toml:5: safety.late_margin: must be a number of seconds from 1 to 3600 (default 15)"),
+        ('key = "show.key"\n[robots.A]\naddress = "h:1"\n[safety]\nlate_margin = true\n', "safety.late_margin: must be"),
         ('key = "show.key"\n[robots.A]\naddress = "h:1"\n[osc]\nlisten = "h:2"\n[osc.addresses]\ngo = "go"\n',
          "stage.toml:7: osc.addresses.go: an OSC address starts with /"),
         ('key = "show.key"\nsafety = 3\n[robots.A]\naddress = "h:1"\n', "stage.toml:2: safety: must be a table"),

@@ -347,3 +347,43 @@ def test_wrong_key_leaves_the_player_listening(tmp_path: Path) -> None:
         result = run.start().join(60)
         assert result.outcome == "stopped", result.reason
         assert all(r.process is not None and r.process.poll() is None for r in sim.robots.values())
+
+
+#: Motors that do not turn at all (a blocked wheel, an unplugged cable): the player keeps talking,
+#: its reference waits for the robot, and the robot never arrives anywhere.
+DEAD_MOTORS = replace(IDEAL, gain_left=0.0, gain_right=0.0)
+#: The ``[safety] late_margin`` of the give-up tests: short, so that the tests are quick.
+LATE_MARGIN = 2.0
+
+
+def test_a_robot_that_never_arrives_is_given_up_at_its_barrier(tmp_path: Path) -> None:
+    plan = plan_of(PAIR)
+    bar = plan["barriers"][0]
+    latest = max(float(t) for t in bar["arrivals"].values())
+    with SimulatedStage(plan, silence=TEST_SILENCE, late_margin=LATE_MARGIN, plants={"A": DEAD_MOTORS}) as sim:
+        run = ConductorThread(sim.stage_file, plan).start()
+        result = run.join(120)
+        b_stopped = sim.robots["B"].stopped()
+    assert result.outcome == "lost" and result.lost == ["A"], result.reason
+    assert "late: not at barrier 0 (line 10)" in result.reason, result.reason
+    assert "[safety] late_margin = 2 s" in result.reason
+    [lost] = run.kinds("lost")
+    assert (lost.robot, lost.barrier, lost.data["late"], lost.data["line"]) == ("A", 0, True, 10)
+    # Not before the margin has passed since the latest planned arrival; the upper bound is the
+    # shared machine's (the conductor's loop turns every 50 ms when it gets the CPU).
+    assert lost.t is not None and latest + LATE_MARGIN <= lost.t <= latest + LATE_MARGIN + 5.0
+    assert [e.kind for e in run.events if e.kind in ("lost", "stopped", "ended")] == ["lost", "stopped", "ended"]
+    assert "B" in result.barriers[0].arrivals and b_stopped  # B waited on its mark, then was stopped
+
+
+def test_a_robot_that_never_finishes_is_given_up_after_its_end(tmp_path: Path) -> None:
+    plan = plan_of(SHORT)
+    end = max(float(s["t_end"]) for s in plan["robots"][0]["segments"])
+    with SimulatedStage(plan, silence=TEST_SILENCE, late_margin=LATE_MARGIN, plant=DEAD_MOTORS) as sim:
+        run = ConductorThread(sim.stage_file, plan).start()
+        result = run.join(120)
+    assert result.outcome == "lost" and result.lost == ["Bot"], result.reason
+    assert "late: not done" in result.reason and "after its planned end" in result.reason, result.reason
+    [lost] = run.kinds("lost")
+    assert lost.barrier is None and lost.data["late"] is True
+    assert lost.t is not None and end + LATE_MARGIN <= lost.t <= end + LATE_MARGIN + 5.0
