@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any, TextIO
 
 from ccr.cli import EXIT_BAD_INPUT, EXIT_INTERRUPTED, EXIT_OK, EXIT_VERIFY_FAILED
@@ -142,25 +142,62 @@ def _simulate(plan: dict[str, Any], tables: dict[str, dict[str, Any]], stage: An
 
 
 def _conduct(plan: dict[str, Any], tables: dict[str, dict[str, Any]], stage: Any, args: argparse.Namespace) -> int:
+    from ccr.targets.stage.observers import start_show_control
+
+    # One OSC server for the whole run (probe, drive, show, and again after a from-barrier cue):
+    # a cue sent between two of them is kept for the next, never lost on a closed port.
+    try:
+        control = start_show_control(stage, len(plan["barriers"]))
+    except ValueError as exc:
+        return _bad(str(exc))
+    try:
+        return _conduct_runs(plan, tables, stage, args, control.cues)
+    finally:
+        control.close()
+
+
+@dataclass(frozen=True)
+class _Replan:
+    """Show control asked for a rehearsal from barrier ``index`` while the robots were asked where
+    they stand or driven to another barrier: they are stopped; drive them there instead."""
+
+    index: int
+
+
+def _conduct_runs(
+    plan: dict[str, Any], tables: dict[str, dict[str, Any]], stage: Any, args: argparse.Namespace, cues: Any
+) -> int:
     from ccr.targets.stage.conductor import Conductor
-    from ccr.targets.stage.observers import attach_observers
+    from ccr.targets.stage.observers import attach_observers, write_recording
+    from ccr.targets.stage.record import Recorder
 
     from_barrier, wait_for_go = args.from_barrier, args.wait_for_go
+    recorder: Recorder | None = None
     while True:
+        if recorder is None and stage.live.record is not None:
+            # One recording per show: the drives to its barrier (if any), then the show.
+            recorder = Recorder(plan, stage.live.record)
         if from_barrier is not None:
-            refused = _drive_to_barrier(plan, tables, stage, from_barrier, args.robots)
-            if refused is not None:
-                return refused
+            drove = _drive_to_barrier(plan, tables, stage, from_barrier, args.robots, cues, recorder)
+            if isinstance(drove, _Replan):
+                print(f"show control: rehearse from barrier {drove.index} instead of {from_barrier}", flush=True)
+                from_barrier, wait_for_go = drove.index, True
+                continue
+            if drove is not None:
+                if recorder is not None:
+                    write_recording(recorder)
+                return drove
         try:
             conductor = Conductor(plan, tables, stage, wait_for_go=wait_for_go, from_barrier=from_barrier)
             # Show control (OSC in and out), the live view and the recording, as the stage file asks.
-            observers = attach_observers(conductor, stage, plan)
+            observers = attach_observers(conductor, stage, plan, cues=cues, recorder=recorder)
         except ValueError as exc:
             return _bad(str(exc))
+        recorder = None  # the observers write it at the show's end
         console = Console(sys.stdout)
         conductor.subscribe(console)
         if wait_for_go:
-            print("waiting for the OSC go once every robot is ready", file=sys.stderr)
+            print("waiting for the OSC go once every robot is ready", file=sys.stderr, flush=True)
         try:
             result = conductor.run()
         finally:
@@ -168,7 +205,7 @@ def _conduct(plan: dict[str, Any], tables: dict[str, dict[str, Any]], stage: Any
         if result.outcome != "rehearse":
             break
         # Show control asked for a rehearsal from a barrier: drive there, then wait for its go.
-        print(f"show control: rehearse from barrier {result.rehearse_from}")
+        print(f"show control: rehearse from barrier {result.rehearse_from}", flush=True)
         from_barrier, wait_for_go = result.rehearse_from, True
     return _exit_code(result, plan)
 
@@ -197,10 +234,21 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def _drive_to_barrier(
-    plan: dict[str, Any], tables: dict[str, dict[str, Any]], stage: Any, index: int, robots: str | None
-) -> int | None:
+    plan: dict[str, Any],
+    tables: dict[str, dict[str, Any]],
+    stage: Any,
+    index: int,
+    robots: str | None,
+    cues: Any = None,
+    recorder: Any = None,
+) -> int | _Replan | None:
     """``--from-barrier K``: ask every robot where it stands, drive each to its barrier-K pose along
-    a verified path, and return None when they are all there (else the exit code, after a line)."""
+    a verified path, and return None when they are all there (else the exit code, after a line,
+    or :class:`_Replan` when show control asked for another barrier meanwhile).
+
+    ``cues`` (the run's :class:`~ccr.targets.stage.observers.CueRouter`) cues the probe and the
+    drive; ``recorder`` (the show's :class:`~ccr.targets.stage.record.Recorder`) logs the drive.
+    """
     from ccr.targets.ev3.table import robot_settings
     from ccr.targets.stage.conductor import Conductor
     from ccr.targets.stage.observers import attach_observers
@@ -211,7 +259,9 @@ def _drive_to_barrier(
         Conductor(plan, tables, stage, from_barrier=index)
     except ValueError as exc:
         return _bad(str(exc))
-    poses = _current_poses(plan, tables, stage)
+    poses = _current_poses(plan, tables, stage, cues)
+    if isinstance(poses, (_Replan, int)):
+        return poses
     if isinstance(poses, str):
         return _bad(poses)
     try:
@@ -221,13 +271,17 @@ def _drive_to_barrier(
         return EXIT_SHOW_FAILED
     how = "all at once" if drive.order is None else "one at a time: " + ", ".join(drive.order)
     print(f"rehearsal: {', '.join(drive.driven) or 'nobody'} to barrier {index} ({how}), "
-          f"{drive.duration:.2f} s, verified")
+          f"{drive.duration:.2f} s, verified", flush=True)
     if not drive.driven:
         return None
-    conductor = Conductor(drive.plan.to_json(), drive_tables, stage)
-    # Show control works during the drive too (a stop must stop it); the recording is the show's.
+    # A from-barrier cue during the drive names one of the show's barriers, not the drive's own.
+    conductor = Conductor(drive.plan.to_json(), drive_tables, stage, cue_barriers=len(plan["barriers"]))
+    # Show control works during the drive too (a stop must stop it); the recording is the show's,
+    # which logs the drive's events as its own lines.
     observers = attach_observers(conductor, replace(stage, live=replace(stage.live, record=None)),
-                                 drive.plan.to_json())
+                                 drive.plan.to_json(), cues=cues, phase="drive")
+    if recorder is not None:
+        conductor.subscribe(recorder.rehearsal(index))
     console = Console(sys.stdout)
     # The drive's own barrier is not one of the show's: only what stops it is printed.
     conductor.subscribe(lambda e: console(e) if e.kind in ("lost", "stopped", "estop") else None)
@@ -235,10 +289,14 @@ def _drive_to_barrier(
         result = conductor.run()
     finally:
         observers.close()
+    if result.outcome == "rehearse" and result.rehearse_from is not None:
+        # Every robot was stopped (decelerating at its limits, holding): plan again from where
+        # each one stands now, as for any rehearsal; the drive was verified only to barrier K.
+        return _Replan(result.rehearse_from)
     if result.outcome != "ended":
         print(f"ccr: the drive to barrier {index} did not end: {one_line(result.reason)}", file=sys.stderr)
         return EXIT_INTERRUPTED if result.outcome == "interrupted" else EXIT_SHOW_FAILED
-    print(f"rehearsal: every robot at barrier {index}; the show plays on from there")
+    print(f"rehearsal: every robot at barrier {index}; the show plays on from there", flush=True)
     return None
 
 
@@ -247,9 +305,10 @@ POSE_TIMEOUT = 90.0
 
 
 def _current_poses(
-    plan: dict[str, Any], tables: dict[str, dict[str, Any]], stage: Any
-) -> dict[str, tuple[float, float, float]] | str:
-    """Every robot's pose as its player reports it, or a sentence when a robot cannot be reached.
+    plan: dict[str, Any], tables: dict[str, dict[str, Any]], stage: Any, cues: Any = None
+) -> dict[str, tuple[float, float, float]] | str | int | _Replan:
+    """Every robot's pose as its player reports it, or a sentence when a robot cannot be reached
+    (with ``cues``: :class:`_Replan` for a from-barrier cue meanwhile, an exit code for a stop).
 
     The players are asked without being given a table (loading one resets a player's estimate to
     the table's start); a player that holds no table yet was just started, on its initial mark.
@@ -261,6 +320,7 @@ def _current_poses(
     poses: dict[str, tuple[float, float, float]] = {}
     probe = Conductor(plan, tables, stage, wait_for_go=True, load_tables=False)
     heard: set[str] = set()
+    asked_to_stop = threading.Event()  # we stop the probe ourselves: all heard, or out of time
 
     def listen(event: StageEvent) -> None:
         if event.kind != "progress" or event.robot is None or event.robot in heard:
@@ -273,22 +333,44 @@ def _current_poses(
             poses[event.robot] = (float(pose["x"]), float(pose["y"]), float(pose["heading"]))
         heard.add(event.robot)
         if len(heard) == len(tables):
+            asked_to_stop.set()
             probe.stop()
 
+    def out_of_time() -> None:
+        asked_to_stop.set()
+        probe.stop()
+
     probe.subscribe(listen)
-    timer = threading.Timer(POSE_TIMEOUT, probe.stop)
+    if cues is not None:
+        cues.attach(probe, "probe")
+    timer = threading.Timer(POSE_TIMEOUT, out_of_time)
     timer.daemon = True
     timer.start()
     try:
         result = probe.run()
     finally:
         timer.cancel()
-    if result.outcome == "setup-failed":
-        return result.reason
+        if cues is not None:
+            cues.detach(probe)
+    outcome = _probe_outcome(result, asked_to_stop.is_set())
+    if outcome is not None:
+        return outcome
     missing = sorted(set(tables) - heard)
     if missing:
         return f"{', '.join(missing)} did not report where it stands within {POSE_TIMEOUT:g} s"
     return poses
+
+
+def _probe_outcome(result: Any, stopped_by_us: bool) -> str | int | _Replan | None:
+    """What ends a rehearsal before its drive: a failed setup, a cue of show control; else None."""
+    if result.outcome == "setup-failed":
+        return str(result.reason)
+    if result.outcome == "rehearse" and result.rehearse_from is not None:
+        return _Replan(result.rehearse_from)
+    if result.outcome in ("stopped", "interrupted") and not stopped_by_us:
+        print(f"ccr: the rehearsal did not start: {one_line(result.reason)}", file=sys.stderr)
+        return EXIT_INTERRUPTED if result.outcome == "interrupted" else EXIT_SHOW_FAILED
+    return None
 
 
 def rehearsal_tables(

@@ -218,6 +218,8 @@ class Conductor:
     ``connect`` opens a link (the real protocol by default; tests pass fakes); ``clock`` is the
     conductor's monotonic clock.  ``load_tables=False`` gives no table to a player that already
     holds one of this robot (with ``wait_for_go``: the players report where they stand).
+    ``cue_barriers`` is how many barriers a from-barrier cue may name (the show's, for the
+    conductor of a rehearsal drive; this plan's by default).
     """
 
     def __init__(
@@ -233,6 +235,7 @@ class Conductor:
         clock: Callable[[], float] = time.monotonic,
         silence: float | None = None,
         log: Callable[[str], None] | None = None,
+        cue_barriers: int | None = None,
     ) -> None:
         self.plan = plan
         self.stage = stage
@@ -271,6 +274,7 @@ class Conductor:
         ]
         self._planned_arrivals = [{r: float(t) for r, t in bar["arrivals"].items()} for bar in plan["barriers"]]
         self.start_barrier = self._check_from_barrier(from_barrier)
+        self._cue_barriers = len(self.barriers) if cue_barriers is None else cue_barriers
         self.load_tables = load_tables
         self.humans = {
             r["name"]: _Human(
@@ -580,7 +584,7 @@ class Conductor:
             self._stop_all(command, f"{what} from show control")
             return self._result("stopped", f"{what} from show control; every robot was sent a {command}")
         elif command == "from_barrier":
-            if not isinstance(argument, int) or not 0 <= argument < len(self.barriers):
+            if not isinstance(argument, int) or not 0 <= argument < self._cue_barriers:
                 self._log(f"ccr: from-barrier {argument!r}: no such barrier; ignored")
                 return None
             if self.start_at is not None:
@@ -778,8 +782,8 @@ class Conductor:
                 late.append((robot, why, None, {"late": True}))
         lost = []
         for robot, why, barrier, data in late:
-            why += f"; given up after [safety] late_margin = {margin:g} s"
-            if self._mark_lost(robot, why, barrier, data):
+            given_up = f"{why}; given up after [safety] late_margin = {margin:g} s"
+            if self._mark_lost(robot, given_up, barrier, data):
                 lost.append(robot)
         return self._after_loss(lost) if lost else None
 

@@ -7,6 +7,12 @@ and layout), with the run added the way that exporter adds a recording: the plan
 every stage event as a line of the ``/log`` topic (``ccr.stage.KIND``: arrivals, releases with
 who waited, lost robots, stops, the end) beside the plan's own barrier and segment lines.
 
+A rehearsal's drive to barrier K (``ccr run --from-barrier K``, or show control's from-barrier)
+comes before the show and plays another plan, so it has no pose topics of its own here; its
+events are ``/log`` lines named ``ccr.stage.rehearsal.KIND`` ("rehearsal drive to barrier K: ..."
+with the drive's own time), logged just before the show's start at the pace they came, so that
+Foxglove shows the drive, then the show from K (:meth:`Recorder.rehearsal`).
+
 The subscriber only appends to lists (under a lock); :meth:`Recorder.write` builds and writes the
 file at the end, atomically (``ccr.fileio``): an interrupted run leaves the previous file or none,
 never half of one. Log times are show time from the common start, as ``ccr export mcap`` writes
@@ -22,7 +28,7 @@ from __future__ import annotations
 import math
 import os
 import threading
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +69,10 @@ class Recorder:
         self.written: int | None = None
         #: Show time of the start instant: reports before it are of robots waiting for the start.
         self._begin = 0.0
+        #: Show time of the ``started`` event (the show set going), when it came.
+        self._started: float | None = None
+        #: The rehearsal drives' events, in order: (barrier driven to, event).
+        self._drive: list[tuple[int, StageEvent]] = []
 
     def __call__(self, event: StageEvent) -> None:
         """Take one event (the subscriber call)."""
@@ -76,8 +86,35 @@ class Recorder:
                     lead = event.data.get("lead")
                     if isinstance(lead, (int, float)) and event.t is not None:
                         self._begin = event.t + lead  # from barrier K: K's planned release
+                    self._started = event.t
                     self._events = [e for e in self._events if e.kind in ("connected", "synchronised", "loaded")]
                 self._events.append(event)
+
+    def rehearsal(self, barrier: int) -> Callable[[StageEvent], None]:
+        """A subscriber for the conductor of the drive to ``barrier`` that comes before the show:
+        its events (not its poses: they follow another plan) become ``ccr.stage.rehearsal.*`` lines."""
+
+        def take(event: StageEvent) -> None:
+            if event.kind != "progress":
+                with self._lock:
+                    self._drive.append((barrier, event))
+
+        return take
+
+    def _drive_logs(self) -> list[LogEntry]:
+        """The drives' lines, ending when the show was set going (at 0 when the drive was longer)."""
+        times = [e.t for _k, e in self._drive if e.t is not None and math.isfinite(e.t)]
+        first, last = min(times, default=0.0), max(times, default=0.0)
+        end = self._begin if self._started is None else self._started
+        out = []
+        for barrier, event in self._drive:
+            drive_t = event.t if event.t is not None and math.isfinite(event.t) else None
+            # Before the drive's start (its setup): at its first instant.
+            t = max(0.0, end - (last - (first if drive_t is None else drive_t)))
+            when = f" (drive time {drive_t:.2f} s)" if drive_t is not None else ""
+            text = f"rehearsal drive to barrier {barrier}: {describe_event(event)}{when}"
+            out.append(LogEntry(t, _level(event), f"ccr.stage.rehearsal.{event.kind}", text, "", 0))
+        return out
 
     def _progress(self, event: StageEvent) -> None:
         d = event.data
@@ -99,8 +136,9 @@ class Recorder:
         with self._lock:
             poses = {name: list(track) for name, track in self._poses.items() if track}
             events = list(self._events)
+            drive = self._drive_logs()
         tracks = tuple(self._track(name, poses[name]) for name in self._types if name in poses)
-        logs = tuple(_log_entry(e) for e in events)
+        logs = (*drive, *(_log_entry(e) for e in events))
         show = self._show
         return Show(
             **{
@@ -143,7 +181,10 @@ class Recorder:
 
 def _log_entry(event: StageEvent) -> LogEntry:
     t = event.t if event.t is not None and math.isfinite(event.t) and event.t > 0 else 0.0
-    level = _LEVELS.get(event.kind, LOG_INFO)
+    return LogEntry(t, _level(event), f"ccr.stage.{event.kind}", describe_event(event), "", 0)
+
+
+def _level(event: StageEvent) -> int:
     if event.kind == "ended" and not event.data.get("ok"):
-        level = LOG_ERROR
-    return LogEntry(t, level, f"ccr.stage.{event.kind}", describe_event(event), "", 0)
+        return LOG_ERROR
+    return _LEVELS.get(event.kind, LOG_INFO)

@@ -121,3 +121,66 @@ class ConductorThread:
 
     def kinds(self, kind: str) -> list[StageEvent]:
         return [e for e in list(self.events) if e.kind == kind]
+
+
+class FollowedRun:
+    """``python -m ccr.cli ARGS`` in the background, its output read line by line as it comes.
+
+    A test waits for a line (:meth:`wait_line`) to act at that moment of the run (send a cue);
+    :meth:`finish` waits for the exit, and the process is killed if it outlives that (use as a
+    context manager: it is killed on the way out whatever happens).
+    """
+
+    def __init__(self, *args: str, cwd: Path | None = None) -> None:
+        self.proc = start_cli(*args, cwd=cwd)
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self._readers = [
+            threading.Thread(target=self._read, args=(self.proc.stdout, self.out), daemon=True),
+            threading.Thread(target=self._read, args=(self.proc.stderr, self.err), daemon=True),
+        ]
+        for reader in self._readers:
+            reader.start()
+
+    @staticmethod
+    def _read(stream: Any, into: list[str]) -> None:
+        with stream:
+            for line in stream:
+                into.append(line)
+
+    def wait_line(self, needle: str, timeout: float) -> str:
+        """The first line of standard output containing ``needle``; fails after ``timeout`` s or
+        when the run ends without it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for line in list(self.out):
+                if needle in line:
+                    return line
+            if self.proc.poll() is not None and not any(r.is_alive() for r in self._readers):
+                break
+            time.sleep(0.01)
+        raise AssertionError(f"no line with {needle!r} within {timeout} s:\n{''.join(self.out)}{''.join(self.err)}")
+
+    def finish(self, timeout: float) -> tuple[int, str, str]:
+        """Wait for the exit (killing the run after ``timeout`` s); the code, stdout and stderr."""
+        try:
+            code = self.proc.wait(timeout=timeout)
+        finally:
+            self.kill()
+        for reader in self._readers:
+            reader.join(10)
+        return code, "".join(self.out), "".join(self.err)
+
+    def kill(self) -> None:
+        """Kill the run if it still runs (idempotent)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+        for reader in self._readers:
+            reader.join(10)  # they close the pipes at the end of the output
+
+    def __enter__(self) -> FollowedRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.kill()

@@ -248,7 +248,7 @@ def test_after_a_show_the_players_report_where_they_really_stand(tmp_path: Path)
         result = ConductorThread(sim.stage_file, plan).start().join(120)
         assert result.ok, result.reason
         poses = _current_poses(plan, tables_of(plan), load_stage(sim.stage_file))
-    assert not isinstance(poses, str), poses
+    assert isinstance(poses, dict), poses
     for name, y in (("A", 1.0), ("B", 2.0)):
         x, py, heading = poses[name]
         assert (x, py) == pytest.approx((-0.2, y), abs=0.02), poses
@@ -333,3 +333,162 @@ def test_osc_from_barrier_while_waiting_for_go(tmp_path: Path) -> None:
     assert out.index("rehearsal: every robot at barrier 0") < out.index("the show starts from barrier 0")
     assert "the show has ended" in out
     assert [args[0] for a, args in receiver.got if a == "/ccr/ended"] == [0, 1, 1]  # waiting run, drive, show
+
+
+# --- one OSC server for the whole run ---------------------------------------------------------
+
+
+class _Target:
+    """A phase's conductor as the router sees it: the cues it got, in order."""
+
+    def __init__(self) -> None:
+        self.cues: list[tuple[str, int | None]] = []
+
+    def go(self) -> None:
+        self.cues.append(("go", None))
+
+    def stop(self) -> None:
+        self.cues.append(("stop", None))
+
+    def estop(self) -> None:
+        self.cues.append(("estop", None))
+
+    def from_barrier(self, index: int) -> None:
+        self.cues.append(("from_barrier", index))
+
+
+def test_the_router_keeps_a_cue_between_phases_and_gives_go_to_the_show_only() -> None:
+    from ccr.targets.stage.observers import CueRouter
+
+    said: list[str] = []
+    cues = CueRouter(said.append)
+    probe, drive, show = _Target(), _Target(), _Target()
+    cues.attach(probe, "probe")
+    cues.go()
+    cues.from_barrier(2)
+    cues.detach(probe)
+    cues.stop()  # between two phases: kept for the next one
+    cues.go()
+    assert probe.cues == [("from_barrier", 2)]
+    cues.attach(drive, "drive")
+    assert drive.cues == [("stop", None)]
+    cues.estop()
+    cues.detach(drive)
+    cues.detach(probe)  # a phase long over detaches nothing
+    cues.go()
+    cues.attach(show, "show")
+    cues.from_barrier(1)
+    assert drive.cues == [("stop", None), ("estop", None)]
+    assert show.cues == [("go", None), ("from_barrier", 1)]
+    assert len(said) == 2
+    assert said[0].startswith("ccr: go while the robots are asked where they stand: ignored")
+    assert said[1].startswith("ccr: go during the rehearsal drive: ignored (the robots are not on their marks yet)")
+
+
+@pytest.mark.slow  # several runs of a show; .ci/run runs tests/targets/stage with -m ''
+def test_a_go_right_after_the_drive_starts_the_show_and_the_drive_is_recorded(tmp_path: Path) -> None:
+    """One go, sent the moment the drive has ended and before the show is set up (the OSC port
+    used to be closed then, and the go lost): the show plays. The recording logs the drive."""
+    from tests.targets.mcap.test_command import doctor
+    from tests.targets.stage.stagehelp import FollowedRun
+
+    script = tmp_path / "pair.py"
+    script.write_text(PAIR, encoding="utf-8")
+    receiver = Receiver()
+    osc_port = _free_udp_port()
+    stage = _stage_file(tmp_path, osc_port, receiver.port, None, "run.mcap")
+    client = SimpleUDPClient(LOOPBACK, osc_port)
+    try:
+        with FollowedRun("run", "--simulate", str(script), "--stage", str(stage), "--from-barrier", "0",
+                         "--wait-for-go") as run:
+            run.wait_line("rehearsal: every robot at barrier 0", timeout=240)
+            client.send_message("/ccr/go", [])
+            code, out, err = run.finish(timeout=120)
+        receiver.poll()
+    finally:
+        client.close()
+        receiver.close()
+    assert code == 0, out + err
+    assert "the show has ended" in out and "OSC from 127.0.0.1" in err and ": go" in err
+    assert [args[0] for a, args in receiver.got if a == "/ccr/ended"] == [1, 1]  # the drive, the show
+    recording = tmp_path / "run.mcap"
+    topics, schemas = read_back(recording.read_bytes())
+    check = validator(schemas["/log"])
+    for _ns, doc in topics["/log"]:
+        check.validate(doc)
+    drive = [(ns, doc) for ns, doc in topics["/log"] if doc["name"].startswith("ccr.stage.rehearsal.")]
+    names = [doc["name"] for _ns, doc in drive]
+    assert names[0] == "ccr.stage.rehearsal.connected" and names[-1] == "ccr.stage.rehearsal.ended", names
+    assert {"ccr.stage.rehearsal.started", "ccr.stage.rehearsal.arrived", "ccr.stage.rehearsal.released"} <= set(names)
+    assert all(doc["message"].startswith("rehearsal drive to barrier 0: ") for _ns, doc in drive)
+    # Logged before the show from barrier 0, which starts at the barrier's planned release.
+    show_start = next(ns for ns, doc in topics["/log"] if doc["name"] == "ccr.stage.started")
+    assert max(ns for ns, _doc in drive) <= show_start
+    assert [ns for ns, _doc in topics["/log"]] == sorted(ns for ns, _doc in topics["/log"])
+    tool = doctor()
+    if tool is not None:
+        done = subprocess.run([tool, "doctor", str(recording)], capture_output=True, text=True, timeout=120,
+                              check=False)
+        assert done.returncode == 0, done.stdout + done.stderr
+
+
+#: Three barriers in a row (robots side by side, 0.4 m between marks): a drive towards one
+#: barrier can be turned to the next one ahead.
+THREE_BARRIERS = '''
+from ccr import *
+scene(width=4, depth=3)
+a = robot("A", ev3, color(200, 100, 50))
+b = robot("B", ev3, color(50, 100, 200))
+initialPose(a, -1, 1, east)
+initialPose(b, -1, 2, east)
+move(a, 0.4)
+move(b, 0.4)
+synchronize()
+move(a, 0.4)
+move(b, 0.4)
+synchronize()
+move(a, 0.4)
+move(b, 0.4)
+synchronize()
+move(a, 0.4)
+move(b, 0.4)
+'''
+
+
+@pytest.mark.slow  # several runs of a show; .ci/run runs tests/targets/stage with -m ''
+def test_a_from_barrier_cue_during_the_drive_replans_to_the_new_barrier(tmp_path: Path) -> None:
+    """Driving to barrier 1, show control asks for barrier 2: the drive stops, a new one is planned
+    and verified from where the robots stopped, they drive to barrier 2, and the show plays on
+    from there on its go."""
+    from tests.targets.stage.stagehelp import FollowedRun
+
+    script = tmp_path / "three.py"
+    script.write_text(THREE_BARRIERS, encoding="utf-8")
+    receiver = Receiver()
+    osc_port = _free_udp_port()
+    stage = _stage_file(tmp_path, osc_port, receiver.port, None, None)
+    client = SimpleUDPClient(LOOPBACK, osc_port)
+    try:
+        with FollowedRun("run", "--simulate", str(script), "--stage", str(stage), "--from-barrier", "1",
+                         "--wait-for-go") as run:
+            run.wait_line("rehearsal: A, B to barrier 1", timeout=240)
+            receiver.wait_for("/ccr/started", timeout=120)  # the drive's start
+            time.sleep(1.0)  # the drive starts 0.5 s after this; the robots are on their way then
+            client.send_message("/ccr/from-barrier", [2])
+            run.wait_line("rehearsal: every robot at barrier 2", timeout=240)
+            client.send_message("/ccr/go", [])
+            code, out, err = run.finish(timeout=120)
+        receiver.poll()
+    finally:
+        client.close()
+        receiver.close()
+    assert code == 0, out + err
+    assert "show control: rehearse from barrier 2 instead of 1" in out
+    assert "rehearsal: every robot at barrier 1" not in out
+    assert out.index("rehearse from barrier 2 instead") < out.index("rehearsal: A, B to barrier 2")
+    assert "the show starts from barrier 2" in out and "the show has ended" in out
+    ended = [(str(args[2]) if len(args) > 2 else "", args[0]) for a, args in receiver.got if a == "/ccr/ended"]
+    assert [ok for _why, ok in ended] == [0, 1, 1]  # the first drive stopped, the second one, the show
+    assert "rehearsal from barrier 2" in ended[0][0]
+    # The show from barrier 2 started with the robots on their marks there (0.4 m before the end).
+    assert "barrier 1 (line 13): before the start" in out and "barrier 2 (line 16): before the start" in out

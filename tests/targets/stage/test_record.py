@@ -174,3 +174,32 @@ def test_reports_that_are_not_poses_are_left_out(tmp_path: Path, plan_doc: dict[
     recorder(StageEvent("progress", -0.5, "Bob", data={"x": 0.0, "y": 1.0, "heading": 90.0}))
     show = recorder.show()
     assert [(t.robot, t.t.tolist(), t.x.tolist()) for t in show.executed] == [("Ann", [0.1], [0.0])]
+
+
+def test_a_rehearsal_drive_is_logged_just_before_the_show(tmp_path: Path, plan_doc: dict[str, Any]) -> None:
+    out = tmp_path / "run.mcap"
+    recorder = Recorder(plan_doc, out)
+    drive = recorder.rehearsal(1)  # the drive's own conductor: its show time is the drive's
+    drive(StageEvent("connected", None, "Ann", data={"address": "127.0.0.1:5005"}))
+    drive(StageEvent("started", -0.5, data={"from_barrier": None, "lead": 0.5}))
+    drive(StageEvent("progress", 0.5, "Ann", data={"x": 0.0, "y": 1.0, "heading": 90.0}))
+    drive(StageEvent("arrived", 3.0, "Ann", 0, {"lateness": 0.1}))
+    drive(StageEvent("ended", 3.2, data={"ok": True, "reason": ""}))
+    begin = float(plan_doc["barriers"][1]["t"])
+    recorder(StageEvent("started", begin - 0.5, data={"from_barrier": 1, "lead": 0.5}))
+    recorder(StageEvent("progress", begin, "Ann", data={"x": 0.0, "y": 1.0, "heading": 90.0}))
+    recorder.write()
+    topics, schemas = read_back(out.read_bytes())
+    check = validator(schemas["/log"])
+    for _ns, doc in topics["/log"]:
+        check.validate(doc)
+    lines = [(ns, doc) for ns, doc in topics["/log"] if doc["name"].startswith("ccr.stage.rehearsal.")]
+    assert [doc["name"] for _ns, doc in lines] == [
+        "ccr.stage.rehearsal.connected", "ccr.stage.rehearsal.started",
+        "ccr.stage.rehearsal.arrived", "ccr.stage.rehearsal.ended",
+    ]
+    # At the drive's own pace, ending when the show was set going; its setup at its first instant.
+    started = begin - 0.5
+    assert [ns for ns, _doc in lines] == [round((started - d) * 1e9) for d in (3.7, 3.7, 0.2, 0.0)]
+    assert lines[2][1]["message"] == "rehearsal drive to barrier 1: Ann arrived at barrier 0 (+0.10 s) (drive time 3.00 s)"
+    assert "/executed/Ann/pose" in topics and len(topics["/executed/Ann/pose"]) == 1  # the show's pose only
