@@ -40,6 +40,29 @@ moveBacking(b, 0.3, "!")
 '''
 
 
+def side_by_side(
+    legs: list[tuple[float | None, float | None]], width: float = 4, start_x: float = -1
+) -> str:
+    """Two robots, A and B, side by side facing east (at y 1 and 2), driving ``legs`` of
+    ``(A's move, B's move)`` in metres (None: that one does not move) with a ``synchronize()``
+    between two legs.  The script's lines do not depend on the numbers: its first barrier is on
+    line 10 when both robots drive the first leg (as the tests that name the line expect)."""
+    lines = [
+        "",
+        "from ccr import *",
+        f"scene(width={width:g}, depth=3)",
+        'a = robot("A", ev3, color(200, 100, 50))',
+        'b = robot("B", ev3, color(50, 100, 200))',
+        f"initialPose(a, {start_x:g}, 1, east)",
+        f"initialPose(b, {start_x:g}, 2, east)",
+    ]
+    for k, (a_move, b_move) in enumerate(legs):
+        if k:
+            lines.append("synchronize()")
+        lines += [f"move({name}, {move:g})" for name, move in (("a", a_move), ("b", b_move)) if move is not None]
+    return "\n".join(lines) + "\n"
+
+
 @functools.cache
 def plan_of(source: str) -> dict[str, Any]:
     """The plan.json document of a show given as text."""

@@ -197,6 +197,8 @@ class _Robot:
     waiting_at: int | None = None
     stopped_confirmed: bool = False
     arrived: dict[int, float] = field(default_factory=dict)  # barrier -> conductor clock
+    #: (releases so far, next barrier or None for the end, when due there in s of show time).
+    due: tuple[int, int | None, float] | None = None
 
 
 @dataclass
@@ -293,6 +295,8 @@ class Conductor:
         self._go = False
         self._lost_any = False
         self._stopping: str | None = None
+        #: Barriers released during this run: what a robot is due next changes with it.
+        self._releases = 0
         #: The longest time (s) between two turns of the conductor's loop: the worst heartbeat gap.
         self.worst_gap = 0.0
 
@@ -641,6 +645,7 @@ class Conductor:
             last_at = max(arrivals.values(), default=now)
             release_at = max(now, last_at) + RELEASE_LEAD
             bar.released = release_at - (self.start_at or 0.0)
+            self._releases += 1
             latest = max(arrivals.values(), default=last_at)
             bar.last = tuple(sorted(n for n, t in arrivals.items() if t >= latest - 1e-6))
             bar.waited = {n: release_at - t for n, t in arrivals.items()}
@@ -761,31 +766,38 @@ class Conductor:
         for name, robot in self.robots.items():
             if robot.result.lost is not None or robot.result.done or not robot.ready:
                 continue
-            bar = next((b for b in self.barriers if b.released is None and name in b.participants), None)
-            if bar is not None:
-                if bar.index in robot.arrived:
-                    continue
-                expected = max(
-                    t + self._delay_of(p, bar.index) for p, t in self._planned_arrivals[bar.index].items()
-                )
-                overdue = now - (self.start_at + expected)
-                if overdue > margin:
-                    where = f" (line {bar.line})" if bar.line else ""
-                    why = (f"late: not at barrier {bar.index}{where} {overdue:.1f} s after the latest planned "
-                           f"arrival there ({expected:.2f} s of show time)")
-                    late.append((robot, why, bar.index, {"late": True, "line": bar.line}))
+            if robot.due is None or robot.due[0] != self._releases:
+                # What is due changes only with a release: computed once per release, not per turn.
+                robot.due = (self._releases, *self._due(name))
+            _releases, index, expected = robot.due
+            if index is not None and index in robot.arrived:
+                continue  # it waits on its mark: it waits for the others
+            overdue = now - (self.start_at + expected)
+            if overdue <= margin:
                 continue
-            end = self._ends[name] + self._delay_of(name, len(self.barriers))
-            overdue = now - (self.start_at + end)
-            if overdue > margin:
-                why = f"late: not done {overdue:.1f} s after its planned end ({end:.2f} s of show time)"
+            if index is None:
+                why = f"late: not done {overdue:.1f} s after its planned end ({expected:.2f} s of show time)"
                 late.append((robot, why, None, {"late": True}))
+                continue
+            bar = self.barriers[index]
+            where = f" (line {bar.line})" if bar.line else ""
+            why = (f"late: not at barrier {index}{where} {overdue:.1f} s after the latest planned "
+                   f"arrival there ({expected:.2f} s of show time)")
+            late.append((robot, why, index, {"late": True, "line": bar.line}))
         lost = []
         for robot, why, barrier, data in late:
             given_up = f"{why}; given up after [safety] late_margin = {margin:g} s"
             if self._mark_lost(robot, given_up, barrier, data):
                 lost.append(robot)
         return self._after_loss(lost) if lost else None
+
+    def _due(self, name: str) -> tuple[int | None, float]:
+        """Robot ``name``'s next barrier (None: its end) and when it is due there (s of show time)."""
+        bar = next((b for b in self.barriers if b.released is None and name in b.participants), None)
+        if bar is None:
+            return None, self._ends[name] + self._delay_of(name, len(self.barriers))
+        expected = max(t + self._delay_of(p, bar.index) for p, t in self._planned_arrivals[bar.index].items())
+        return bar.index, expected
 
     def _lost_reason(self) -> str:
         lost = [r for r in self.robots.values() if r.result.lost is not None]

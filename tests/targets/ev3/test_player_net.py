@@ -24,25 +24,14 @@ from ccr.targets.ev3 import player
 from ccr.targets.ev3.table import export_tables, robot_table
 from ccr.targets.sim.plant import ENCODER_VISIBLE, Plant
 from ccr.targets.sim.sysfs import SysfsPlant, make_tree
-from tests.targets.shows import SHORT, plan_of
+from tests.targets.shows import SHORT, plan_of, side_by_side
 
 pytest.importorskip("ev3dev2")
 
 KEY = b"9f1c2d3e4b5a69788796a5b4c3d2e1f0"
 
 #: A robot that waits at a barrier for another one (A arrives at 1.5 s, planned release 2.9 s).
-BARRIER_SHOW = '''
-from ccr import *
-scene(width=4, depth=3)
-a = robot("A", ev3, color(200, 100, 50))
-b = robot("B", ev3, color(50, 100, 200))
-initialPose(a, -1, 1, east)
-initialPose(b, -1, 2, east)
-move(a, 0.15)
-move(b, 0.5)
-synchronize()
-move(a, 0.15)
-'''
+BARRIER_SHOW = side_by_side([(0.15, 0.5), (0.15, None)])
 
 
 class PlayerProcess:

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +19,7 @@ from ccr.targets.stage.conductor import Conductor, ShowResult
 from ccr.targets.stage.config import load_stage
 from ccr.targets.stage.events import StageEvent
 from ccr.targets.stage.simulate import SimulatedRobot
+from tests.targets.shows import side_by_side
 
 ROOT = Path(ccr.__file__).resolve().parent.parent
 
@@ -27,34 +30,10 @@ ROOT = Path(ccr.__file__).resolve().parent.parent
 TEST_SILENCE = 1.0
 
 #: Two robots side by side meet at one barrier, then drive on (about 6 s of show).
-PAIR = '''
-from ccr import *
-scene(width=4, depth=3)
-a = robot("A", ev3, color(200, 100, 50))
-b = robot("B", ev3, color(50, 100, 200))
-initialPose(a, -1, 1, east)
-initialPose(b, -1, 2, east)
-move(a, 0.4)
-move(b, 0.4)
-synchronize()
-move(a, 0.4)
-move(b, 0.4)
-'''
+PAIR = side_by_side([(0.4, 0.4), (0.4, 0.4)])
 
 #: Two robots with a long drive each (a fault has time to happen mid-move).
-LONG_PAIR = '''
-from ccr import *
-scene(width=6, depth=3)
-a = robot("A", ev3, color(200, 100, 50))
-b = robot("B", ev3, color(50, 100, 200))
-initialPose(a, -2, 1, east)
-initialPose(b, -2, 2, east)
-move(a, 1.5)
-move(b, 1.5)
-synchronize()
-move(a, 1.0)
-move(b, 1.0)
-'''
+LONG_PAIR = side_by_side([(1.5, 1.5), (1.0, 1.0)], width=6, start_x=-2)
 
 
 def cli(*args: str, timeout: float = 120.0, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -184,3 +163,15 @@ class FollowedRun:
 
     def __exit__(self, *exc: object) -> None:
         self.kill()
+
+
+@contextlib.contextmanager
+def frozen_process(proc: subprocess.Popen[Any]) -> Iterator[None]:
+    """``proc`` frozen (SIGSTOP: its sockets open, nothing said) for the block, and continued
+    after it whatever happens (a test that fails must not leave a frozen process behind)."""
+    proc.send_signal(signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGCONT)

@@ -9,6 +9,7 @@ anything else), with generous bounds on the clock, so that a loaded machine does
 from __future__ import annotations
 
 import threading
+from dataclasses import replace
 from typing import Any
 
 import pytest
@@ -20,14 +21,16 @@ from tests.targets.stage.fakes import FakePlayer, stage_of, synthetic_plan
 
 def _run(
     players: dict[str, FakePlayer], plan: dict[str, Any], tables: dict[str, Any], lost_robot: str = "stop-all",
-    **kwargs: Any,
+    late_margin: float | None = None, **kwargs: Any,
 ) -> tuple[ShowResult, list[StageEvent]]:
     def connect(host: str, port: int, key: bytes, timeout: float) -> FakePlayer:
         del host, key, timeout
         return players[sorted(players)[port - 10000]]
 
-    conductor = Conductor(plan, tables, stage_of(sorted(players), lost_robot), connect=connect,
-                          log=lambda _line: None, **kwargs)
+    stage = stage_of(sorted(players), lost_robot)
+    if late_margin is not None:
+        stage = replace(stage, late_margin=late_margin)
+    conductor = Conductor(plan, tables, stage, connect=connect, log=lambda _line: None, **kwargs)
     events: list[StageEvent] = []
     conductor.subscribe(events.append)
     result = _bounded(conductor.run, 30.0)
@@ -237,3 +240,20 @@ def test_a_failing_subscriber_is_dropped_and_the_show_goes_on() -> None:
     assert result.ok
     assert calls == ["connected"]
     assert any("observer bug" in line for line in logged)
+
+
+def test_a_robot_that_talks_but_never_arrives_is_given_up_under_hold_at_barrier() -> None:
+    plan, tables = synthetic_plan({"A": 1.0, "B": 1.0}, [(["A", "B"], {"A": 0.2, "B": 0.3})])
+    # B reports progress as ever, but at this pace it would arrive after 300 s: it is stuck.
+    players = {"A": FakePlayer(tables["A"]), "B": FakePlayer(tables["B"], slowness=1000.0)}
+    result, events = _run(players, plan, tables, lost_robot="hold-at-barrier", late_margin=1.0)
+    assert result.outcome == "lost" and result.lost == ["B"], result.reason
+    assert result.robots["B"].lost is not None
+    assert result.robots["B"].lost.startswith("late: not at barrier 0 (line 10) ")
+    assert "after the latest planned arrival there (0.30 s of show time)" in result.robots["B"].lost
+    [lost] = [e for e in events if e.kind == "lost"]
+    assert (lost.robot, lost.barrier, lost.data["late"]) == ("B", 0, True)
+    assert lost.t is not None and lost.t >= 0.3 + 1.0  # never before the margin has passed
+    # A waited on its mark all along: never late itself; it was stopped once B was given up.
+    assert 0 in players["A"].arrivals and not result.robots["A"].lost
+    assert players["A"].got("stop") and not players["A"].got("release")

@@ -13,9 +13,9 @@ import contextlib
 import json
 import signal
 import socket
-import subprocess
 import threading
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -25,9 +25,18 @@ import pytest
 from ccr.targets.ev3 import player
 from ccr.targets.sim.plant import IDEAL
 from ccr.targets.stage.config import DEFAULT_SILENCE, new_key, write_stage
-from ccr.targets.stage.simulate import SimulatedStage
+from ccr.targets.stage.simulate import SimulatedRobot, SimulatedStage
 from tests.targets.shows import SHORT, plan_of
-from tests.targets.stage.stagehelp import LONG_PAIR, PAIR, TEST_SILENCE, ConductorThread, driving, start_cli, wait_until
+from tests.targets.stage.stagehelp import (
+    LONG_PAIR,
+    PAIR,
+    TEST_SILENCE,
+    ConductorThread,
+    FollowedRun,
+    driving,
+    frozen_process,
+    wait_until,
+)
 
 pytest.importorskip("ev3dev2")
 pytestmark = pytest.mark.slow
@@ -50,33 +59,32 @@ def _plan_file(tmp_path: Path, plan: dict[str, Any]) -> Path:
     return path
 
 
-def _finish(proc: subprocess.Popen[str], timeout: float) -> tuple[int, str, str]:
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate(timeout=10)
-    return proc.returncode, out, err
+@contextlib.contextmanager
+def cli_show_driving(
+    tmp_path: Path, show: Path | None = None, **stage: Any
+) -> Iterator[tuple[SimulatedStage, FollowedRun, list[SimulatedRobot]]]:
+    """LONG_PAIR on a simulated stage (``stage``: its settings) conducted by ``ccr run`` (``show``:
+    the file it is given, the script by default), once every robot drives; the run is killed and
+    the stage closed on the way out."""
+    plan = plan_of(LONG_PAIR)
+    with SimulatedStage(plan, **{"silence": TEST_SILENCE, **stage}) as sim:
+        given = show or _script(tmp_path, LONG_PAIR)
+        with FollowedRun("run", str(given), "--stage", str(sim.stage_file)) as conductor:
+            robots = list(sim.robots.values())
+            wait_until(lambda: all(driving(r) for r in robots), 60, "both robots driving")
+            yield sim, conductor, robots
 
 
 @pytest.mark.parametrize("policy", ["stop-all", "hold-at-barrier"])
 def test_a_player_killed_mid_show(tmp_path: Path, policy: str) -> None:
-    plan = plan_of(LONG_PAIR)
-    with SimulatedStage(plan, silence=TEST_SILENCE, lost_robot=policy) as sim:
-        conductor = start_cli("run", str(_script(tmp_path, LONG_PAIR)), "--stage", str(sim.stage_file))
-        try:
-            a, b = sim.robots["A"], sim.robots["B"]
-            wait_until(lambda: driving(a) and driving(b), 60, "both robots driving")
-            sim.kill("B")
-            killed = time.monotonic()
-            if policy == "stop-all":
-                stopped = wait_until(a.stopped, STOP_BOUND + 2.0, "A stopped after B was killed")
-                assert stopped - killed <= STOP_BOUND + 2.0
-            code, out, err = _finish(conductor, 60)
-        finally:
-            if conductor.poll() is None:
-                conductor.kill()
+    with cli_show_driving(tmp_path, lost_robot=policy) as (sim, conductor, _robots):
+        a = sim.robots["A"]
+        sim.kill("B")
+        killed = time.monotonic()
+        if policy == "stop-all":
+            stopped = wait_until(a.stopped, STOP_BOUND + 2.0, "A stopped after B was killed")
+            assert stopped - killed <= STOP_BOUND + 2.0
+        code, out, err = conductor.finish(60)
         assert code == 1, out + err
         assert "lost B (127.0.0.1" in err and "Traceback" not in err
         assert a.stopped()
@@ -89,18 +97,10 @@ def test_a_player_killed_mid_show(tmp_path: Path, policy: str) -> None:
 
 def test_the_conductor_killed_stops_every_robot_and_a_new_conductor_is_accepted(tmp_path: Path) -> None:
     plan = plan_of(LONG_PAIR)
-    with SimulatedStage(plan, silence=TEST_SILENCE) as sim:
-        conductor = start_cli("run", str(_plan_file(tmp_path, plan)), "--stage", str(sim.stage_file))
-        try:
-            robots = list(sim.robots.values())
-            wait_until(lambda: all(driving(r) for r in robots), 60, "both robots driving")
-            conductor.kill()
-            killed = time.monotonic()
-            stopped = {r.name: wait_until(r.stopped, STOP_BOUND + 2.0, f"{r.name} stopped") for r in robots}
-        finally:
-            if conductor.poll() is None:
-                conductor.kill()
-            conductor.communicate(timeout=10)
+    with cli_show_driving(tmp_path, _plan_file(tmp_path, plan)) as (sim, conductor, robots):
+        conductor.kill()
+        killed = time.monotonic()
+        stopped = {r.name: wait_until(r.stopped, STOP_BOUND + 2.0, f"{r.name} stopped") for r in robots}
         for name, when in stopped.items():
             assert when - killed <= STOP_BOUND, (name, when - killed)
         for robot in robots:
@@ -121,17 +121,9 @@ def test_the_conductor_killed_stops_every_robot_and_a_new_conductor_is_accepted(
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
 def test_ctrl_c_stops_every_robot_and_exits_130(tmp_path: Path, sig: signal.Signals) -> None:
-    plan = plan_of(LONG_PAIR)
-    with SimulatedStage(plan, silence=TEST_SILENCE) as sim:
-        conductor = start_cli("run", str(_plan_file(tmp_path, plan)), "--stage", str(sim.stage_file))
-        try:
-            robots = list(sim.robots.values())
-            wait_until(lambda: all(driving(r) for r in robots), 60, "both robots driving")
-            conductor.send_signal(sig)
-            code, out, err = _finish(conductor, 30)
-        finally:
-            if conductor.poll() is None:
-                conductor.kill()
+    with cli_show_driving(tmp_path, _plan_file(tmp_path, plan_of(LONG_PAIR))) as (_sim, conductor, robots):
+        conductor.proc.send_signal(sig)
+        code, out, err = conductor.finish(30)
         assert code == 130, out + err
         assert "interrupted" in err and "Traceback" not in err
         assert all(r.stopped() for r in robots)
@@ -141,48 +133,28 @@ def test_ctrl_c_stops_every_robot_and_exits_130(tmp_path: Path, sig: signal.Sign
 
 
 def test_a_silent_conductor_stops_the_robots(tmp_path: Path) -> None:
-    plan = plan_of(LONG_PAIR)
-    with SimulatedStage(plan, silence=TEST_SILENCE) as sim:
-        conductor = start_cli("run", str(_script(tmp_path, LONG_PAIR)), "--stage", str(sim.stage_file))
-        try:
-            robots = list(sim.robots.values())
-            wait_until(lambda: all(driving(r) for r in robots), 60, "both robots driving")
-            conductor.send_signal(signal.SIGSTOP)  # the link stays open; nothing more is sent
+    with cli_show_driving(tmp_path) as (_sim, conductor, robots):
+        with frozen_process(conductor.proc):  # the link stays open; nothing more is sent
             frozen = time.monotonic()
             for robot in robots:
                 when = wait_until(robot.stopped, STOP_BOUND + 2.0, f"{robot.name} stopped")
                 assert when - frozen <= STOP_BOUND
-            conductor.send_signal(signal.SIGCONT)
-            code, out, err = _finish(conductor, 60)
-        finally:
-            with contextlib.suppress(ProcessLookupError):
-                conductor.send_signal(signal.SIGCONT)
-            if conductor.poll() is None:
-                conductor.kill()
+        code, out, err = conductor.finish(60)
         # Woken, the conductor finds the players gone from its session: lost, named, exit 1.
         assert code == 1, out + err
         assert "lost A" in err or "lost B" in err, err
 
 
 def test_a_silent_player_is_lost_and_the_others_stop(tmp_path: Path) -> None:
-    plan = plan_of(LONG_PAIR)
-    with SimulatedStage(plan, silence=DEFAULT_SILENCE) as sim:  # the protocol's 0.3 s, not a simulation's
-        conductor = start_cli("run", str(_script(tmp_path, LONG_PAIR)), "--stage", str(sim.stage_file))
-        b_process = sim.robots["B"].process
+    # The protocol's 0.3 s, not a simulation's.
+    with cli_show_driving(tmp_path, silence=DEFAULT_SILENCE) as (sim, conductor, _robots):
+        a, b_process = sim.robots["A"], sim.robots["B"].process
         assert b_process is not None
-        try:
-            a = sim.robots["A"]
-            wait_until(lambda: driving(a) and driving(sim.robots["B"]), 60, "both robots driving")
-            b_process.send_signal(signal.SIGSTOP)  # a frozen brick: its socket open, nothing said
+        with frozen_process(b_process):  # a frozen brick: its socket open, nothing said
             frozen = time.monotonic()
             when = wait_until(a.stopped, STOP_BOUND + 2.0, "A stopped")
             assert when - frozen <= STOP_BOUND + 1.0
-            code, out, err = _finish(conductor, 60)
-        finally:
-            with contextlib.suppress(ProcessLookupError):
-                b_process.send_signal(signal.SIGCONT)
-            if conductor.poll() is None:
-                conductor.kill()
+            code, out, err = conductor.finish(60)
         assert code == 1, out + err
         assert "lost B (127.0.0.1" in err and "silent for" in err, err
 
@@ -338,8 +310,8 @@ def test_wrong_key_leaves_the_player_listening(tmp_path: Path) -> None:
         wrong = new_key(tmp_path / "wrong.key")
         stage = tmp_path / "wrong.toml"
         write_stage(stage, wrong, {n: r.address for n, r in sim.robots.items()})
-        conductor = start_cli("run", str(_script(tmp_path, PAIR)), "--stage", str(stage))
-        code, _out, err = _finish(conductor, 60)
+        with FollowedRun("run", str(_script(tmp_path, PAIR)), "--stage", str(stage)) as conductor:
+            code, _out, err = conductor.finish(60)
         assert code == 2 and "wrong key" in err
         # The right key still works afterwards: the players went on listening.
         run = ConductorThread(sim.stage_file, plan, wait_for_go=True)

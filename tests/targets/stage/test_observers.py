@@ -6,9 +6,12 @@ process; every wait is bounded and the command is killed in ``finally``.
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import subprocess
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -17,7 +20,8 @@ from pythonosc.udp_client import SimpleUDPClient
 
 from ccr.targets.stage.config import new_key
 from tests.targets.mcap.test_writer import read_back, validator
-from tests.targets.stage.stagehelp import LONG_PAIR, PAIR, TEST_SILENCE, start_cli
+from tests.targets.shows import side_by_side
+from tests.targets.stage.stagehelp import LONG_PAIR, PAIR, TEST_SILENCE, FollowedRun
 from tests.targets.stage.test_live import view
 
 pytest.importorskip("ev3dev2")
@@ -90,32 +94,47 @@ class Receiver:
         self.sock.close()
 
 
-def _finish(proc: subprocess.Popen[str], timeout: float) -> tuple[int, str, str]:
+@dataclass
+class OscRun:
+    """``ccr run --simulate`` of a show under show control: the run, QLab's client, the lights."""
+
+    run: FollowedRun
+    client: SimpleUDPClient
+    receiver: Receiver
+
+    def finish(self, timeout: float) -> tuple[int, str, str]:
+        """Wait for the run's exit (see :meth:`FollowedRun.finish`), then take what the lights got."""
+        ended = self.run.finish(timeout)
+        self.receiver.poll()
+        return ended
+
+
+@contextlib.contextmanager
+def osc_run(
+    tmp_path: Path, source: str, *options: str, view_port: int | None = None, record: str | None = None
+) -> Iterator[OscRun]:
+    """Start ``source`` on a simulated stage with OSC in and out (and ``options``); everything is
+    closed and the run killed on the way out, whatever happens."""
+    script = tmp_path / "show.py"
+    script.write_text(source, encoding="utf-8")
+    receiver = Receiver()
+    osc_port = _free_udp_port()
+    stage = _stage_file(tmp_path, osc_port, receiver.port, view_port, record)
+    client = SimpleUDPClient(LOOPBACK, osc_port)
     try:
-        out, err = proc.communicate(timeout=timeout)
+        with FollowedRun("run", "--simulate", str(script), "--stage", str(stage), *options) as run:
+            yield OscRun(run, client, receiver)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    return proc.returncode, out, err
+        client.close()
+        receiver.close()
 
 
 def test_a_simulated_show_feeds_osc_the_live_view_and_a_recording(tmp_path: Path) -> None:
-    script = tmp_path / "pair.py"
-    script.write_text(PAIR, encoding="utf-8")
-    receiver = Receiver()
-    proc = None
-    try:
-        with view() as (server, state):
-            stage = _stage_file(tmp_path, _free_udp_port(), receiver.port, server.port, "run.mcap")
-            proc = start_cli("run", "--simulate", str(script), "--stage", str(stage))
-            ended = receiver.wait_for("/ccr/ended", timeout=180)
-            code, out, err = _finish(proc, timeout=60)
-            received = list(state.received)
-    finally:
-        receiver.close()
-        if proc is not None and proc.poll() is None:
-            proc.kill()
+    with view() as (server, state), osc_run(tmp_path, PAIR, view_port=server.port, record="run.mcap") as show:
+        ended = show.receiver.wait_for("/ccr/ended", timeout=180)
+        code, out, err = show.run.finish(timeout=60)
+        received = list(state.received)
+        receiver = show.receiver
     assert code == 0, out + err
     assert ended[0] == 1
     addresses = [a for a, _args in receiver.got]
@@ -148,34 +167,22 @@ def test_a_simulated_show_feeds_osc_the_live_view_and_a_recording(tmp_path: Path
 
 
 def test_osc_go_then_osc_stop_mid_move(tmp_path: Path) -> None:
-    script = tmp_path / "long.py"
-    script.write_text(LONG_PAIR, encoding="utf-8")
-    receiver = Receiver()
-    osc_port = _free_udp_port()
-    stage = _stage_file(tmp_path, osc_port, receiver.port, None, None)
-    client = SimpleUDPClient(LOOPBACK, osc_port)
-    proc = start_cli("run", "--simulate", str(script), "--stage", str(stage), "--wait-for-go")
-    try:
+    with osc_run(tmp_path, LONG_PAIR, "--wait-for-go") as show:
+        receiver = show.receiver
         # QLab's go: repeated until the show starts (the server may not be listening yet).
         deadline = time.monotonic() + 120
         while not any(a == "/ccr/started" for a, _ in receiver.got):
             assert time.monotonic() < deadline, f"no start after the go; {receiver.got}"
-            assert proc.poll() is None, proc.communicate()
-            client.send_message("/ccr/go", [])
+            assert show.run.proc.poll() is None, show.run.finish(10)
+            show.client.send_message("/ccr/go", [])
             receiver.poll()
         started = next(args for a, args in receiver.got if a == "/ccr/started")
         assert started[1] == -1
         time.sleep(max(0.0, -float(str(started[0]))) + 1.5)  # the lead to the start, then well into the move
-        client.send_message("/ccr/stop", [])
+        show.client.send_message("/ccr/stop", [])
         stopped = receiver.wait_for("/ccr/stopped", timeout=10)
         ended = receiver.wait_for("/ccr/ended", timeout=30)
-        code, out, err = _finish(proc, timeout=60)
-    finally:
-        client.close()
-        receiver.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        code, out, err = show.run.finish(timeout=60)
     assert code == 1, out + err
     assert "stop from show control" in str(stopped[1])
     assert ended[0] == 0
@@ -191,8 +198,8 @@ def test_a_taken_osc_port_is_bad_input(tmp_path: Path) -> None:
     receiver = Receiver()
     try:
         stage = _stage_file(tmp_path, int(taken.getsockname()[1]), receiver.port, None, None)
-        proc = start_cli("run", "--simulate", str(script), "--stage", str(stage))
-        code, out, err = _finish(proc, timeout=120)
+        with FollowedRun("run", "--simulate", str(script), "--stage", str(stage)) as run:
+            code, out, err = run.finish(timeout=120)
     finally:
         taken.close()
         receiver.close()
@@ -296,38 +303,25 @@ def test_a_player_survives_a_conductor_that_hangs_up_right_after_its_goodbye(tmp
 def test_osc_from_barrier_while_waiting_for_go(tmp_path: Path) -> None:
     """QLab's ``/ccr/from-barrier 0`` before the go: the robots drive to barrier 0, wait for the
     go, and the show plays on from there."""
-    script = tmp_path / "pair.py"
-    script.write_text(PAIR, encoding="utf-8")
-    receiver = Receiver()
-    osc_port = _free_udp_port()
-    stage = _stage_file(tmp_path, osc_port, receiver.port, None, None)
-    client = SimpleUDPClient(LOOPBACK, osc_port)
-    proc = start_cli("run", "--simulate", str(script), "--stage", str(stage), "--wait-for-go")
+    with osc_run(tmp_path, PAIR, "--wait-for-go") as show:
+        receiver = show.receiver
 
-    def until(address: str, send: str, *args: int) -> list[object]:
-        deadline = time.monotonic() + 120
-        while True:
-            receiver.poll()
-            for a, got in receiver.got:
-                if a == address and (not got or address != "/ccr/started" or got[1] == 0):
-                    return got
-            assert time.monotonic() < deadline, f"no {address}; {receiver.got}"
-            assert proc.poll() is None, proc.communicate()
-            client.send_message(send, list(args))
+        def until(address: str, send: str, *args: int) -> list[object]:
+            deadline = time.monotonic() + 120
+            while True:
+                receiver.poll()
+                for a, got in receiver.got:
+                    if a == address and (not got or address != "/ccr/started" or got[1] == 0):
+                        return got
+                assert time.monotonic() < deadline, f"no {address}; {receiver.got}"
+                assert show.run.proc.poll() is None, show.run.finish(10)
+                show.client.send_message(send, list(args))
 
-    try:
         ended = until("/ccr/ended", "/ccr/from-barrier", 0)  # the waiting run ends for the rehearsal
         assert ended[0] == 0 and "rehearsal from barrier 0" in str(ended[2])
         started = until("/ccr/started", "/ccr/go")  # after the drive, the show waits for its go
         assert started[1] == 0
-        code, out, err = _finish(proc, timeout=120)
-        receiver.poll()
-    finally:
-        client.close()
-        receiver.close()
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        code, out, err = show.finish(timeout=120)
     assert code == 0, out + err
     assert "show control: rehearse from barrier 0" in out
     assert out.index("rehearsal: every robot at barrier 0") < out.index("the show starts from barrier 0")
@@ -390,24 +384,12 @@ def test_a_go_right_after_the_drive_starts_the_show_and_the_drive_is_recorded(tm
     """One go, sent the moment the drive has ended and before the show is set up (the OSC port
     used to be closed then, and the go lost): the show plays. The recording logs the drive."""
     from tests.targets.mcap.test_command import doctor
-    from tests.targets.stage.stagehelp import FollowedRun
 
-    script = tmp_path / "pair.py"
-    script.write_text(PAIR, encoding="utf-8")
-    receiver = Receiver()
-    osc_port = _free_udp_port()
-    stage = _stage_file(tmp_path, osc_port, receiver.port, None, "run.mcap")
-    client = SimpleUDPClient(LOOPBACK, osc_port)
-    try:
-        with FollowedRun("run", "--simulate", str(script), "--stage", str(stage), "--from-barrier", "0",
-                         "--wait-for-go") as run:
-            run.wait_line("rehearsal: every robot at barrier 0", timeout=240)
-            client.send_message("/ccr/go", [])
-            code, out, err = run.finish(timeout=120)
-        receiver.poll()
-    finally:
-        client.close()
-        receiver.close()
+    with osc_run(tmp_path, PAIR, "--from-barrier", "0", "--wait-for-go", record="run.mcap") as show:
+        show.run.wait_line("rehearsal: every robot at barrier 0", timeout=240)
+        show.client.send_message("/ccr/go", [])
+        code, out, err = show.finish(timeout=120)
+        receiver = show.receiver
     assert code == 0, out + err
     assert "the show has ended" in out and "OSC from 127.0.0.1" in err and ": go" in err
     assert [args[0] for a, args in receiver.got if a == "/ccr/ended"] == [1, 1]  # the drive, the show
@@ -434,25 +416,7 @@ def test_a_go_right_after_the_drive_starts_the_show_and_the_drive_is_recorded(tm
 
 #: Three barriers in a row (robots side by side, 0.4 m between marks): a drive towards one
 #: barrier can be turned to the next one ahead.
-THREE_BARRIERS = '''
-from ccr import *
-scene(width=4, depth=3)
-a = robot("A", ev3, color(200, 100, 50))
-b = robot("B", ev3, color(50, 100, 200))
-initialPose(a, -1, 1, east)
-initialPose(b, -1, 2, east)
-move(a, 0.4)
-move(b, 0.4)
-synchronize()
-move(a, 0.4)
-move(b, 0.4)
-synchronize()
-move(a, 0.4)
-move(b, 0.4)
-synchronize()
-move(a, 0.4)
-move(b, 0.4)
-'''
+THREE_BARRIERS = side_by_side([(0.4, 0.4)] * 4)
 
 
 @pytest.mark.slow  # several runs of a show; .ci/run runs tests/targets/stage with -m ''
@@ -460,28 +424,16 @@ def test_a_from_barrier_cue_during_the_drive_replans_to_the_new_barrier(tmp_path
     """Driving to barrier 1, show control asks for barrier 2: the drive stops, a new one is planned
     and verified from where the robots stopped, they drive to barrier 2, and the show plays on
     from there on its go."""
-    from tests.targets.stage.stagehelp import FollowedRun
 
-    script = tmp_path / "three.py"
-    script.write_text(THREE_BARRIERS, encoding="utf-8")
-    receiver = Receiver()
-    osc_port = _free_udp_port()
-    stage = _stage_file(tmp_path, osc_port, receiver.port, None, None)
-    client = SimpleUDPClient(LOOPBACK, osc_port)
-    try:
-        with FollowedRun("run", "--simulate", str(script), "--stage", str(stage), "--from-barrier", "1",
-                         "--wait-for-go") as run:
-            run.wait_line("rehearsal: A, B to barrier 1", timeout=240)
-            receiver.wait_for("/ccr/started", timeout=120)  # the drive's start
-            time.sleep(1.0)  # the drive starts 0.5 s after this; the robots are on their way then
-            client.send_message("/ccr/from-barrier", [2])
-            run.wait_line("rehearsal: every robot at barrier 2", timeout=240)
-            client.send_message("/ccr/go", [])
-            code, out, err = run.finish(timeout=120)
-        receiver.poll()
-    finally:
-        client.close()
-        receiver.close()
+    with osc_run(tmp_path, THREE_BARRIERS, "--from-barrier", "1", "--wait-for-go") as show:
+        show.run.wait_line("rehearsal: A, B to barrier 1", timeout=240)
+        show.receiver.wait_for("/ccr/started", timeout=120)  # the drive's start
+        time.sleep(1.0)  # the drive starts 0.5 s after this; the robots are on their way then
+        show.client.send_message("/ccr/from-barrier", [2])
+        show.run.wait_line("rehearsal: every robot at barrier 2", timeout=240)
+        show.client.send_message("/ccr/go", [])
+        code, out, err = show.finish(timeout=120)
+        receiver = show.receiver
     assert code == 0, out + err
     assert "show control: rehearse from barrier 2 instead of 1" in out
     assert "rehearsal: every robot at barrier 1" not in out
