@@ -15,9 +15,11 @@ Measured:
 * release latency: from the last participant's arrival (the player logs ``arrived`` when settled)
   to the participants leaving (the players log ``released``), per barrier; and the spread of the
   departures (how together they leave);
-* stop latency after a lost link, at the motor files: the conductor is frozen (SIGSTOP: the link
-  stays open, nothing arrives) while every robot drives; time until each robot's motor ``command``
-  files say ``stop``; and the same after the conductor is killed (the kernel closes its sockets);
+* stop latency after a lost link: the conductor is frozen (SIGSTOP: the link stays open, nothing
+  arrives) while every robot drives; time until each robot's motor ``command`` files say ``stop``
+  (this process polls them: on a loaded machine its own turn may come late), and until the player
+  logs ``held`` (its own clock, the same one: what the player did, whoever watches); and the same
+  after the conductor is killed (the kernel closes its sockets);
 * conductor CPU per robot (user + system seconds over the show, per robot and show second), with a
   player's own CPU in the same run as the reference;
 * messages per second per robot, each way.
@@ -128,8 +130,9 @@ def normal_run(plan: dict[str, Any], work: Path) -> dict[str, Any]:
     return doc
 
 
-def stop_run(plan: dict[str, Any], work: Path, how: str) -> list[float]:
-    """Freeze (``how`` = stop) or kill the conductor while every robot drives; each robot's stop latency."""
+def stop_run(plan: dict[str, Any], work: Path, how: str) -> tuple[list[float], list[float]]:
+    """Freeze (``how`` = stop) or kill the conductor while every robot drives; each robot's stop
+    latency at the motor files, and by the player's own log (its ``held`` event)."""
     plan_file = work / "plan.json"
     plan_file.write_text(json.dumps(plan), encoding="utf-8")
     with SimulatedStage(plan, directory=work / f"stage-{how}") as sim:
@@ -155,7 +158,17 @@ def stop_run(plan: dict[str, Any], work: Path, how: str) -> list[float]:
                 proc.send_signal(signal.SIGCONT)
                 proc.kill()
             proc.wait(timeout=10)
-    return sorted(stopped.values())
+    # Read once the players have ended (SIGTERM: they flush their logs, which are buffered files).
+    held = [_held_after(r, lost) for r in robots]
+    return sorted(stopped.values()), sorted(t for t in held if t is not None)
+
+
+def _held_after(robot: SimulatedRobot, lost: float) -> float | None:
+    """Seconds from ``lost`` to the player's first ``held`` (motors stopped) after it, by its log."""
+    for event in _log_events(robot):
+        if event["event"] == "held" and float(event["t"]) >= lost:
+            return float(event["t"]) - lost
+    return None
 
 
 def _driving(robot: SimulatedRobot) -> bool:
@@ -186,8 +199,8 @@ def _ms(values: list[float]) -> str:
     return f"{statistics.median(values) * 1000:.1f} / {max(values) * 1000:.1f}"
 
 
-def report(n: int, plan: dict[str, Any], doc: dict[str, Any], frozen: list[float], killed: list[float],
-           load: tuple[float, float]) -> None:
+def report(n: int, plan: dict[str, Any], doc: dict[str, Any], frozen: tuple[list[float], list[float]],
+           killed: tuple[list[float], list[float]], load: tuple[float, float]) -> None:
     """Print the figures as a markdown table (median / worst where there are several)."""
     robots = doc["robots"].values()
     errors = [abs(r["offset"]) for r in robots]
@@ -209,9 +222,12 @@ def report(n: int, plan: dict[str, Any], doc: dict[str, Any], frozen: list[float
     print(f"| spread of the departures at a release, ms | {_ms([r['spread'] for r in doc['releases']])} |")
     print(f"| release instant after the last arrival (conductor), ms | "
           f"{_ms([b['latency'] for b in doc['barriers'] if b['latency'] is not None])} |")
-    print(f"| stop after the conductor froze (SIGSTOP), at the motor files, ms | {_ms(frozen)} |")
-    print(f"| robots stopped within 0.3 s of the freeze | {sum(t <= 0.3 for t in frozen)}/{n} |")
-    print(f"| stop after the conductor was killed, at the motor files, ms | {_ms(killed)} |")
+    print(f"| stop after the conductor froze (SIGSTOP), at the motor files, ms | {_ms(frozen[0])} |")
+    print(f"| the same by the players' logs (held), ms | {_ms(frozen[1])} |")
+    print(f"| robots stopped within 0.3 s of the freeze (motor files / logs) | "
+          f"{sum(t <= 0.3 for t in frozen[0])}/{n} / {sum(t <= 0.3 for t in frozen[1])}/{len(frozen[1])} |")
+    print(f"| stop after the conductor was killed, at the motor files, ms | {_ms(killed[0])} |")
+    print(f"| the same by the players' logs (held), ms | {_ms(killed[1])} |")
     print(f"| conductor CPU per robot, % of a core | {cpu_per_robot * 100:.2f} |")
     print(f"| one player's CPU (reference), % of a core | {player * 100:.2f} |")
     print(f"| conductor CPU per robot / a player's CPU | {cpu_per_robot / player:.3f} |")
