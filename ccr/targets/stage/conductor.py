@@ -197,6 +197,8 @@ class _Robot:
     waiting_at: int | None = None
     stopped_confirmed: bool = False
     arrived: dict[int, float] = field(default_factory=dict)  # barrier -> conductor clock
+    #: (releases so far, next barrier or None for the end, when due there in s of show time).
+    due: tuple[int, int | None, float] | None = None
 
 
 @dataclass
@@ -218,6 +220,8 @@ class Conductor:
     ``connect`` opens a link (the real protocol by default; tests pass fakes); ``clock`` is the
     conductor's monotonic clock.  ``load_tables=False`` gives no table to a player that already
     holds one of this robot (with ``wait_for_go``: the players report where they stand).
+    ``cue_barriers`` is how many barriers a from-barrier cue may name (the show's, for the
+    conductor of a rehearsal drive; this plan's by default).
     """
 
     def __init__(
@@ -233,6 +237,7 @@ class Conductor:
         clock: Callable[[], float] = time.monotonic,
         silence: float | None = None,
         log: Callable[[str], None] | None = None,
+        cue_barriers: int | None = None,
     ) -> None:
         self.plan = plan
         self.stage = stage
@@ -271,6 +276,7 @@ class Conductor:
         ]
         self._planned_arrivals = [{r: float(t) for r, t in bar["arrivals"].items()} for bar in plan["barriers"]]
         self.start_barrier = self._check_from_barrier(from_barrier)
+        self._cue_barriers = len(self.barriers) if cue_barriers is None else cue_barriers
         self.load_tables = load_tables
         self.humans = {
             r["name"]: _Human(
@@ -281,10 +287,16 @@ class Conductor:
             for r in plan["robots"]
             if r["name"] not in tables
         }
+        #: Each robot's planned end (s of plan time): when its ``done`` is due.
+        self._ends = {
+            r["name"]: max([float(seg["t_end"]) for seg in r["segments"]], default=0.0) for r in plan["robots"]
+        }
         self.start_at: float | None = None
         self._go = False
         self._lost_any = False
         self._stopping: str | None = None
+        #: Barriers released during this run: what a robot is due next changes with it.
+        self._releases = 0
         #: The longest time (s) between two turns of the conductor's loop: the worst heartbeat gap.
         self.worst_gap = 0.0
 
@@ -576,7 +588,7 @@ class Conductor:
             self._stop_all(command, f"{what} from show control")
             return self._result("stopped", f"{what} from show control; every robot was sent a {command}")
         elif command == "from_barrier":
-            if not isinstance(argument, int) or not 0 <= argument < len(self.barriers):
+            if not isinstance(argument, int) or not 0 <= argument < self._cue_barriers:
                 self._log(f"ccr: from-barrier {argument!r}: no such barrier; ignored")
                 return None
             if self.start_at is not None:
@@ -604,7 +616,7 @@ class Conductor:
             return None
         if not self._lost_any:
             self._release_ready()
-        return self._ending()
+        return self._overdue(now) or self._ending()
 
     def _start(self) -> None:
         worst = max((r.result.rtt or 0.0) for r in self.robots.values())
@@ -633,6 +645,7 @@ class Conductor:
             last_at = max(arrivals.values(), default=now)
             release_at = max(now, last_at) + RELEASE_LEAD
             bar.released = release_at - (self.start_at or 0.0)
+            self._releases += 1
             latest = max(arrivals.values(), default=last_at)
             bar.last = tuple(sorted(n for n, t in arrivals.items() if t >= latest - 1e-6))
             bar.waited = {n: release_at - t for n, t in arrivals.items()}
@@ -702,26 +715,89 @@ class Conductor:
         return None
 
     def _lose(self, robot: _Robot, why: str) -> ShowResult | None:
-        if robot.result.lost is not None or self._stopping is not None:
+        if not self._mark_lost(robot, why):
             return None
+        return self._after_loss([robot])
+
+    def _mark_lost(
+        self, robot: _Robot, why: str, barrier: int | None = None, data: dict[str, Any] | None = None
+    ) -> bool:
+        """Declare ``robot`` lost and stop it; False when it is not to be lost (already, done, stopping)."""
+        if robot.result.lost is not None or self._stopping is not None:
+            return False
         if robot.result.done:
-            return None  # a robot that has finished may hang up
+            return False  # a robot that has finished may hang up
         robot.result.lost = why
         self._lost_any = True
         self._log(f"ccr: lost {robot.result.name} ({robot.result.address}): {why}")
-        self._publish("lost", robot.result.name, data={"reason": why})
+        self._publish("lost", robot.result.name, barrier, {"reason": why, **(data or {})})
         if robot.link is not None:
             # If it is still there at all, it must not drive on: stop it (it also stops by itself
             # when it hears nothing for 0.3 s).
             self._send(robot, "stop", reason=f"lost: {why}")
+        return True
+
+    def _after_loss(self, robots: list[_Robot]) -> ShowResult | None:
+        """The stage file's ``[safety] lost_robot`` once ``robots`` are lost."""
+        first = robots[0]
         if self.start_at is None:
             self._stop_all("stop", "setup failed")
-            return self._result("setup-failed", f"{robot.result.name} ({robot.result.address}): {why}")
+            return self._result("setup-failed", f"{first.result.name} ({first.result.address}): {first.result.lost}")
         if self.stage.lost_robot == "stop-all":
-            self._stop_all("stop", f"{robot.result.name} was lost")
+            names = ", ".join(r.result.name for r in robots)
+            self._stop_all("stop", f"{names} {'was' if len(robots) == 1 else 'were'} lost")
             return self._result("lost", self._lost_reason())
         self._log("ccr: hold-at-barrier: the others play on to their next barrier and hold there")
         return None
+
+    def _overdue(self, now: float) -> ShowResult | None:
+        """Give up on the robots that are ``[safety] late_margin`` past the plan (lost, named).
+
+        A robot's next barrier is late once the margin has passed since the latest planned arrival
+        of its participants (shifted, as the show clock is, by the waits at the barriers before):
+        the barrier would be released by then in any show that can still go on. A robot past its
+        barriers is late once the margin has passed since its planned end without its ``done``.
+        Only a robot that has not arrived is late: one that waits at a barrier waits for the others.
+        """
+        if self.start_at is None or self._stopping is not None:
+            return None
+        margin = self.stage.late_margin
+        late: list[tuple[_Robot, str, int | None, dict[str, Any]]] = []
+        for name, robot in self.robots.items():
+            if robot.result.lost is not None or robot.result.done or not robot.ready:
+                continue
+            if robot.due is None or robot.due[0] != self._releases:
+                # What is due changes only with a release: computed once per release, not per turn.
+                robot.due = (self._releases, *self._due(name))
+            _releases, index, expected = robot.due
+            if index is not None and index in robot.arrived:
+                continue  # it waits on its mark: it waits for the others
+            overdue = now - (self.start_at + expected)
+            if overdue <= margin:
+                continue
+            if index is None:
+                why = f"late: not done {overdue:.1f} s after its planned end ({expected:.2f} s of show time)"
+                late.append((robot, why, None, {"late": True}))
+                continue
+            bar = self.barriers[index]
+            where = f" (line {bar.line})" if bar.line else ""
+            why = (f"late: not at barrier {index}{where} {overdue:.1f} s after the latest planned "
+                   f"arrival there ({expected:.2f} s of show time)")
+            late.append((robot, why, index, {"late": True, "line": bar.line}))
+        lost = []
+        for robot, why, barrier, data in late:
+            given_up = f"{why}; given up after [safety] late_margin = {margin:g} s"
+            if self._mark_lost(robot, given_up, barrier, data):
+                lost.append(robot)
+        return self._after_loss(lost) if lost else None
+
+    def _due(self, name: str) -> tuple[int | None, float]:
+        """Robot ``name``'s next barrier (None: its end) and when it is due there (s of show time)."""
+        bar = next((b for b in self.barriers if b.released is None and name in b.participants), None)
+        if bar is None:
+            return None, self._ends[name] + self._delay_of(name, len(self.barriers))
+        expected = max(t + self._delay_of(p, bar.index) for p, t in self._planned_arrivals[bar.index].items())
+        return bar.index, expected
 
     def _lost_reason(self) -> str:
         lost = [r for r in self.robots.values() if r.result.lost is not None]

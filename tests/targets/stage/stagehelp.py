@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +19,7 @@ from ccr.targets.stage.conductor import Conductor, ShowResult
 from ccr.targets.stage.config import load_stage
 from ccr.targets.stage.events import StageEvent
 from ccr.targets.stage.simulate import SimulatedRobot
+from tests.targets.shows import side_by_side
 
 ROOT = Path(ccr.__file__).resolve().parent.parent
 
@@ -27,34 +30,10 @@ ROOT = Path(ccr.__file__).resolve().parent.parent
 TEST_SILENCE = 1.0
 
 #: Two robots side by side meet at one barrier, then drive on (about 6 s of show).
-PAIR = '''
-from ccr import *
-scene(width=4, depth=3)
-a = robot("A", ev3, color(200, 100, 50))
-b = robot("B", ev3, color(50, 100, 200))
-initialPose(a, -1, 1, east)
-initialPose(b, -1, 2, east)
-move(a, 0.4)
-move(b, 0.4)
-synchronize()
-move(a, 0.4)
-move(b, 0.4)
-'''
+PAIR = side_by_side([(0.4, 0.4), (0.4, 0.4)])
 
 #: Two robots with a long drive each (a fault has time to happen mid-move).
-LONG_PAIR = '''
-from ccr import *
-scene(width=6, depth=3)
-a = robot("A", ev3, color(200, 100, 50))
-b = robot("B", ev3, color(50, 100, 200))
-initialPose(a, -2, 1, east)
-initialPose(b, -2, 2, east)
-move(a, 1.5)
-move(b, 1.5)
-synchronize()
-move(a, 1.0)
-move(b, 1.0)
-'''
+LONG_PAIR = side_by_side([(1.5, 1.5), (1.0, 1.0)], width=6, start_x=-2)
 
 
 def cli(*args: str, timeout: float = 120.0, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -121,3 +100,78 @@ class ConductorThread:
 
     def kinds(self, kind: str) -> list[StageEvent]:
         return [e for e in list(self.events) if e.kind == kind]
+
+
+class FollowedRun:
+    """``python -m ccr.cli ARGS`` in the background, its output read line by line as it comes.
+
+    A test waits for a line (:meth:`wait_line`) to act at that moment of the run (send a cue);
+    :meth:`finish` waits for the exit, and the process is killed if it outlives that (use as a
+    context manager: it is killed on the way out whatever happens).
+    """
+
+    def __init__(self, *args: str, cwd: Path | None = None) -> None:
+        self.proc = start_cli(*args, cwd=cwd)
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self._readers = [
+            threading.Thread(target=self._read, args=(self.proc.stdout, self.out), daemon=True),
+            threading.Thread(target=self._read, args=(self.proc.stderr, self.err), daemon=True),
+        ]
+        for reader in self._readers:
+            reader.start()
+
+    @staticmethod
+    def _read(stream: Any, into: list[str]) -> None:
+        with stream:
+            for line in stream:
+                into.append(line)
+
+    def wait_line(self, needle: str, timeout: float) -> str:
+        """The first line of standard output containing ``needle``; fails after ``timeout`` s or
+        when the run ends without it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            for line in list(self.out):
+                if needle in line:
+                    return line
+            if self.proc.poll() is not None and not any(r.is_alive() for r in self._readers):
+                break
+            time.sleep(0.01)
+        raise AssertionError(f"no line with {needle!r} within {timeout} s:\n{''.join(self.out)}{''.join(self.err)}")
+
+    def finish(self, timeout: float) -> tuple[int, str, str]:
+        """Wait for the exit (killing the run after ``timeout`` s); the code, stdout and stderr."""
+        try:
+            code = self.proc.wait(timeout=timeout)
+        finally:
+            self.kill()
+        for reader in self._readers:
+            reader.join(10)
+        return code, "".join(self.out), "".join(self.err)
+
+    def kill(self) -> None:
+        """Kill the run if it still runs (idempotent)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+        for reader in self._readers:
+            reader.join(10)  # they close the pipes at the end of the output
+
+    def __enter__(self) -> FollowedRun:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.kill()
+
+
+@contextlib.contextmanager
+def frozen_process(proc: subprocess.Popen[Any]) -> Iterator[None]:
+    """``proc`` frozen (SIGSTOP: its sockets open, nothing said) for the block, and continued
+    after it whatever happens (a test that fails must not leave a frozen process behind)."""
+    proc.send_signal(signal.SIGSTOP)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            proc.send_signal(signal.SIGCONT)
