@@ -33,6 +33,7 @@ import math
 import os
 import resource
 import shutil
+import signal
 import statistics
 import subprocess
 import sys
@@ -54,6 +55,23 @@ FULL_INSTRUCTIONS = (50, 100, 200, 400, 800, 1600, 3200)
 QUICK_ROBOTS = (2, 4, 8)
 QUICK_INSTRUCTIONS = (50, 100, 200)
 STAGES = ("compile", "geometry", "drift")
+#: The pace (``bench_compile.generate_show``) of sparse shows longer than 1,600 instructions per
+#: robot.  A sparse show lasts about 5 s per instruction, so 8 x 3200 at the standard pace lasts
+#: 15,980 s and the frontend refuses it (``MAX_SHOW_SECONDS`` is 4 h); at 1.5 it lasts about
+#: 12,600 s.  Shorter shows keep pace 1: the very shows of the issue's table and of the other
+#: benchmarks and tests.
+LONG_SHOW_PACE = 1.5
+LONG_SHOW_INSTRUCTIONS = 1600
+#: A child's wall-time backstop, in CPU limits per stage it runs: at nice 15 on a machine shared
+#: by eight, a stage may get a quarter of a core or less.
+WALL_BACKSTOP = 6
+#: Wall seconds a child may take to start (imports) on top of its backstop.
+START_UP = 120.0
+
+
+def sparse_pace(instructions: int) -> float:
+    """The pace of the sparse show with ``instructions`` per robot."""
+    return LONG_SHOW_PACE if instructions > LONG_SHOW_INSTRUCTIONS else 1.0
 
 
 def show_text(kind: str, robots: int, instructions: int, seed: int = 1) -> str:
@@ -61,7 +79,7 @@ def show_text(kind: str, robots: int, instructions: int, seed: int = 1) -> str:
     if kind == "sparse":
         from bench_compile import generate_show
 
-        return generate_show(robots, instructions, seed)[0]
+        return generate_show(robots, instructions, seed, sparse_pace(instructions))[0]
     from bench_timing import show_source
 
     return show_source(robots, instructions, seed)
@@ -78,14 +96,45 @@ def _emit(record: dict[str, Any]) -> None:
     print(json.dumps(record), flush=True)
 
 
+class _StageTimeout(KeyboardInterrupt):
+    """A stage used up its CPU seconds.
+
+    A KeyboardInterrupt, because that is what every layer lets through (the script runner turns
+    any other BaseException into the script's own error).
+    """
+
+
+def _out_of_time(_signum: int, _frame: object) -> None:
+    raise _StageTimeout
+
+
+#: CPU seconds each stage of the child may use (``--timeout``); set by ``child_main``.
+_cpu_limit = 0.0
+
+
 def _measured(stage: str, run: Callable[[], object]) -> object:
-    """Run one stage, print its CPU and wall seconds (or the crash), return its result."""
+    """Run one stage, print its CPU and wall seconds (or the crash or timeout), return its result.
+
+    The limit is on this process's CPU time (``ITIMER_PROF``), not on wall time: on a shared
+    machine a stage's wall time says more about the neighbours than about the stage.  A stage
+    that runs out of time is reported and the child goes on with the next one.  The timer
+    repeats every second after the limit, in case native code (a solver's callback) swallowed the
+    first interrupt; and a stage that ends past its limit anyway counts as a timeout.
+    """
     cpu, wall = time.process_time(), time.perf_counter()
+    signal.setitimer(signal.ITIMER_PROF, _cpu_limit, 1.0)
     try:
         result = run()
+        if time.process_time() - cpu > _cpu_limit:
+            raise _StageTimeout
+    except _StageTimeout:
+        _emit({"stage": stage, "timeout": _cpu_limit, "wall": time.perf_counter() - wall, "mb": _peak_mb()})
+        return None
     except Exception as exc:  # a crash is what the benchmark reports, whatever it is
         _emit({"stage": stage, "crash": f"{type(exc).__name__}: {exc}"[:300], "trace": traceback.format_exc()[-2000:]})
         return None
+    finally:
+        signal.setitimer(signal.ITIMER_PROF, 0.0)
     _emit({"stage": stage, "cpu": time.process_time() - cpu, "wall": time.perf_counter() - wall, "mb": _peak_mb()})
     return result
 
@@ -141,8 +190,11 @@ def _child_verify(show: Path, cache: Path, jobs_speedup: bool) -> None:
 
 
 def child_main(argv: Sequence[str]) -> None:
-    """``--child JOB SHOW CACHE JOBS_SPEEDUP``: one measurement in this process."""
-    job, show, cache, speedup = argv
+    """``--child JOB SHOW CACHE JOBS_SPEEDUP CPU_LIMIT``: one measurement in this process."""
+    global _cpu_limit
+    job, show, cache, speedup, limit = argv
+    _cpu_limit = float(limit)
+    signal.signal(signal.SIGPROF, _out_of_time)
     (_child_compile if job == "compile" else _child_verify)(Path(show), Path(cache), speedup == "1")
 
 
@@ -163,9 +215,15 @@ class Case:
     notes: list[str] = field(default_factory=list)
 
     @property
+    def pace(self) -> float:
+        """The generator's pace (1 but for long sparse shows, see ``LONG_SHOW_PACE``)."""
+        return sparse_pace(self.instructions) if self.kind == "sparse" else 1.0
+
+    @property
     def name(self) -> str:
-        """``sparse 8 x 200``."""
-        return f"{self.kind} {self.robots} x {self.instructions}"
+        """``sparse 8 x 200``, ``sparse 8 x 3200 (pace 1.5)``."""
+        paced = f" (pace {self.pace:g})" if self.pace != 1.0 else ""
+        return f"{self.kind} {self.robots} x {self.instructions}{paced}"
 
     def seconds(self, stage: str) -> float | None:
         """Median CPU seconds of a stage, or None when it failed or was not measured."""
@@ -175,7 +233,11 @@ class Case:
 
 
 def _run_child(args: list[str], timeout: float) -> tuple[list[dict[str, Any]], bool]:
-    """The records a child printed, and whether it ran out of time."""
+    """The records a child printed, and whether it ran out of (wall) time.
+
+    ``timeout`` is only the backstop for a child stuck where the CPU limit cannot interrupt it
+    (inside one long native call, or waiting): each stage's own limit is its CPU seconds.
+    """
     cmd = [sys.executable, str(Path(__file__).resolve()), "--child", *args]
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     try:
@@ -197,6 +259,10 @@ def _absorb(case: Case, records: list[dict[str, Any]], timed_out: bool, expected
         seen.add(stage)
         if "crash" in rec:
             case.failed[stage] = "crash: " + rec["crash"]
+        elif "timeout" in rec:
+            case.failed[stage] = f"timeout: more than {rec['timeout']:g} CPU s"
+            key = "compile" if stage == "compile" else "verify"
+            case.mb[key] = max(case.mb.get(key, 0.0), rec["mb"])
         elif "speedup" in rec:
             case.speedup[stage] = rec["speedup"]
             if rec.get("same") is False:
@@ -208,7 +274,7 @@ def _absorb(case: Case, records: list[dict[str, Any]], timed_out: bool, expected
     if timed_out:
         for stage in expected:
             if stage not in seen:
-                case.failed.setdefault(stage, "timeout")
+                case.failed.setdefault(stage, "timeout: the child's wall-time backstop")
                 break
 
 
@@ -220,15 +286,17 @@ def measure(case: Case, cache_root: Path, repeat: int, timeout: float, compile_j
     show = folder / "show.py"
     show.write_text(show_text(case.kind, case.robots, case.instructions), encoding="utf-8")
     fits = folder / "fits"
+    limit = f"{timeout:g}"
     for i in range(repeat if cold or not fits.exists() else 0):
         speed = compile_jobs and i == 0
-        job = ["compile", str(show), str(fits), "1" if speed else "0"]
-        records, timed_out = _run_child(job, timeout * (3 if speed else 1))
+        job = ["compile", str(show), str(fits), "1" if speed else "0", limit]
+        records, timed_out = _run_child(job, START_UP + timeout * WALL_BACKSTOP * (3 if speed else 1))
         _absorb(case, records, timed_out, ["compile"])
         if "compile" in case.failed:
             break
     for i in range(repeat):
-        records, timed_out = _run_child(["verify", str(show), str(fits), "1" if i == 0 else "0"], timeout * 3)
+        job = ["verify", str(show), str(fits), "1" if i == 0 else "0", limit]
+        records, timed_out = _run_child(job, START_UP + timeout * WALL_BACKSTOP * 5)
         _absorb(case, records, timed_out, ["warm", "geometry", "geometry-jobs", "drift", "limits-summary"])
         if case.failed:
             break
@@ -247,7 +315,10 @@ def exponent(points: Sequence[tuple[int, float | None]]) -> float | None:
 
 def _cell(case: Case, stage: str) -> str:
     if stage in case.failed:
-        return "**crash**" if case.failed[stage].startswith("crash") else "timeout"
+        why = case.failed[stage]
+        if why.startswith("crash"):
+            return "**crash**"
+        return "timeout (wall)" if "wall" in why else f"timeout ({why.removeprefix('timeout: ')})"
     s = case.seconds(stage)
     return "-" if s is None else f"{s:.2f}"
 
@@ -270,6 +341,11 @@ def print_series(title: str, cases: Sequence[Case], size: Callable[[Case], int])
         )
     exps = [exponent([(size(c), c.seconds(stage)) for c in cases]) for stage in STAGES]
     print(f"| growth exponent | {' | '.join(_fmt(e) for e in exps)} | | | | |")
+    if any(c.pace != 1.0 for c in cases):
+        # A faster pace is a shorter show: fewer samples for the same instructions.
+        standard = [c for c in cases if c.pace == 1.0]
+        exps = [exponent([(size(c), c.seconds(stage)) for c in standard]) for stage in STAGES]
+        print(f"| growth exponent, pace 1 only | {' | '.join(_fmt(e) for e in exps)} | | | | |")
 
 
 def main() -> None:
@@ -280,7 +356,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="robots 2-8 x 100, instructions 50-200 x 4")
     ap.add_argument("--repeat", type=int, default=None, help="median of this many runs (quick 1, full 3)")
-    ap.add_argument("--timeout", type=float, default=None, help="seconds per stage (quick 120, full 900)")
+    ap.add_argument("--timeout", type=float, default=None,
+                    help="CPU seconds per stage (quick 120, full 900); a child's wall-time backstop is a multiple")
     ap.add_argument("--kinds", default="sparse,crowded")
     ap.add_argument("--no-cold", action="store_true",
                     help="skip the cold compiles of shows whose fits are cached (the compile column stays empty)")
@@ -292,9 +369,10 @@ def main() -> None:
     timeout = args.timeout or (120.0 if quick else 900.0)
     robots, at_instr = (QUICK_ROBOTS, 100) if quick else (FULL_ROBOTS, 200)
     instructions, at_robots = (QUICK_INSTRUCTIONS, 4) if quick else (FULL_INSTRUCTIONS, 8)
-    print(f"bench_scale ({'quick' if quick else 'full'}): median of {repeat}, timeout {timeout:.0f} s per stage, "
+    print(f"bench_scale ({'quick' if quick else 'full'}): median of {repeat}, timeout {timeout:.0f} CPU s per stage, "
           f"load average at start {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    failures = []
+    failures: list[str] = []
+    timeouts: list[str] = []
     for kind in args.kinds.split(","):
         series = (
             (f"{kind}: robots at {at_instr} instructions", [Case(kind, n, at_instr) for n in robots],
@@ -312,11 +390,21 @@ def main() -> None:
                 reference = (c.robots, c.instructions) == (at_robots, at_instr)
                 measure(c, args.cache, repeat, timeout, compile_jobs=reference, cold=not args.no_cold)
                 done[key] = c
-                failures += [f"{c.name}: {stage}: {why}" for stage, why in c.failed.items() if why.startswith("crash")]
+                for stage, why in c.failed.items():
+                    (failures if why.startswith("crash") else timeouts).append(f"{c.name}: {stage}: {why}")
                 line = ", ".join(f"{s} {_cell(c, s)}" for s in STAGES)
                 print(f"  measured {c.name}: {line}", file=sys.stderr, flush=True)
             print_series(title, cases, size)
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
+    _print_failures(timeouts, failures)
+
+
+def _print_failures(timeouts: list[str], failures: list[str]) -> None:
+    """The runaway stages, then the crashes (which make the benchmark fail)."""
+    if timeouts:
+        print("\nTIMEOUTS (runaway stages; the other stages of the show were still measured):")
+        for t in timeouts:
+            print(f"  {t}")
     if failures:
         print("\nFAILURES (a generated show must verify):")
         for f in failures:
