@@ -21,8 +21,14 @@ instructions at a fixed number of robots.  For every show:
 Figures are medians of ``--repeat`` runs (CPU time, which a loaded machine inflates less than wall
 time; the speed-ups are wall time, so quote the load average with them).  Each series ends with
 the fitted growth exponent of every stage (least squares on log time against log size).  A
-stage that exceeds ``--timeout`` is a timeout; one that raises is a **crash**, and any crash makes
-the benchmark exit with status 1: every generated show must verify.
+stage that uses more than ``--timeout`` CPU seconds is stopped and shown as a timeout (the child
+goes on with the next stage; a wall-time backstop, a multiple of it, catches a child stuck where
+the CPU timer cannot reach); one that raises is a **crash**, and any crash makes the benchmark
+exit with status 1: every generated show must verify.
+
+Sparse shows of more than 1,600 instructions per robot play at ``LONG_SHOW_PACE`` (the same
+instructions, faster: see ``generate_show``), since at the standard pace 8 x 3200 lasts longer
+than a plan may; their rows say so, and the series prints its exponents also without them.
 """
 
 from __future__ import annotations
