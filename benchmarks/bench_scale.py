@@ -333,18 +333,26 @@ def _fmt(x: float | None, digits: int = 2) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
 
 
+def _row(c: Case) -> str:
+    mb_c, mb_v = c.mb.get("compile"), c.mb.get("verify")
+    return (
+        f"| {c.name} | {_cell(c, 'compile')} | {_cell(c, 'geometry')} | {_cell(c, 'drift')} | "
+        f"{_fmt(mb_c, 0)} | {_fmt(mb_v, 0)} | {_fmt(c.speedup.get('geometry-jobs'))} | "
+        f"{_fmt(c.speedup.get('compile-jobs'))} |"
+    )
+
+
+def _interrupted(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def print_series(title: str, cases: Sequence[Case], size: Callable[[Case], int]) -> None:
     """One markdown table: a row per show, then the growth exponents."""
     print(f"\n{title}\n")
     print("| show | compile cold | geometry | drift analysis | MB compile | MB verify | geo j2 | cmp j2 |")
     print("|---|---|---|---|---|---|---|---|")
     for c in cases:
-        mb_c, mb_v = c.mb.get("compile"), c.mb.get("verify")
-        print(
-            f"| {c.name} | {_cell(c, 'compile')} | {_cell(c, 'geometry')} | {_cell(c, 'drift')} | "
-            f"{_fmt(mb_c, 0)} | {_fmt(mb_v, 0)} | {_fmt(c.speedup.get('geometry-jobs'))} | "
-            f"{_fmt(c.speedup.get('compile-jobs'))} |"
-        )
+        print(_row(c))
     exps = [exponent([(size(c), c.seconds(stage)) for c in cases]) for stage in STAGES]
     print(f"| growth exponent | {' | '.join(_fmt(e) for e in exps)} | | | | |")
     if any(c.pace != 1.0 for c in cases):
@@ -379,6 +387,7 @@ def main() -> None:
           f"load average at start {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     failures: list[str] = []
     timeouts: list[str] = []
+    signal.signal(signal.SIGTERM, _interrupted)
     for kind in args.kinds.split(","):
         series = (
             (f"{kind}: robots at {at_instr} instructions", [Case(kind, n, at_instr) for n in robots],
@@ -388,18 +397,25 @@ def main() -> None:
         )
         done: dict[tuple[int, int], Case] = {}
         for title, cases, size in series:
-            for i, c in enumerate(cases):
-                key = (c.robots, c.instructions)
-                if key in done:
-                    cases[i] = done[key]
-                    continue
-                reference = (c.robots, c.instructions) == (at_robots, at_instr)
-                measure(c, args.cache, repeat, timeout, compile_jobs=reference, cold=not args.no_cold)
-                done[key] = c
-                for stage, why in c.failed.items():
-                    (failures if why.startswith("crash") else timeouts).append(f"{c.name}: {stage}: {why}")
-                line = ", ".join(f"{s} {_cell(c, s)}" for s in STAGES)
-                print(f"  measured {c.name}: {line}", file=sys.stderr, flush=True)
+            try:
+                for i, c in enumerate(cases):
+                    key = (c.robots, c.instructions)
+                    if key in done:
+                        cases[i] = done[key]
+                        continue
+                    reference = (c.robots, c.instructions) == (at_robots, at_instr)
+                    measure(c, args.cache, repeat, timeout, compile_jobs=reference, cold=not args.no_cold)
+                    done[key] = c
+                    for stage, why in c.failed.items():
+                        (failures if why.startswith("crash") else timeouts).append(f"{c.name}: {stage}: {why}")
+                    print(f"  measured {_row(c)}", file=sys.stderr, flush=True)
+            except KeyboardInterrupt:
+                # Stopped (Ctrl-C, or SIGTERM when the budget ran out): what was measured is kept.
+                measured = [c for c in cases if (c.robots, c.instructions) in done]
+                print_series(f"{title} (INTERRUPTED: {len(cases) - len(measured)} shows not measured)", measured, size)
+                print(f"\nload average at the interruption {os.getloadavg()[0]:.1f}")
+                _print_failures(timeouts, failures)
+                sys.exit(130)
             print_series(title, cases, size)
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
     _print_failures(timeouts, failures)
