@@ -82,7 +82,7 @@ def _parser() -> argparse.ArgumentParser:
         help=f"sample period of the plan, {DT_RANGE[0]:g} to {DT_RANGE[1]:g} s (default {DEFAULT_DT} s)",
     )
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
-    _jobs_option(comp, "fit paths in N processes")
+    jobs_option(comp, "fit paths in N processes")
     comp.add_argument(
         "--scheduler",
         metavar="ADDRESS",
@@ -99,7 +99,7 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("plan", help="a plan.json written by `ccr compile`")
     ver.add_argument("--report", metavar="FILE", help="also write the diagnostics as JSON to FILE")
     _verify_options(ver, "")
-    _jobs_option(ver, "check robot pairs in N processes")
+    jobs_option(ver, "check robot pairs in N processes")
     ver.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
     # Target commands register themselves and set `run` (see each target's command module).
     from ccr.targets.annotate.command import add_parser as add_annotate
@@ -143,7 +143,8 @@ def _verify_options(parser: argparse.ArgumentParser, prefix: str) -> None:
     parser.add_argument("--tchecker", metavar="FILE", help=f"{prefix}export the timing model for TChecker")
 
 
-def _jobs_option(parser: argparse.ArgumentParser, what: str) -> None:
+def jobs_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """Add ``-j/--jobs N`` (default: all cores) to ``parser``; the targets that compile use it too."""
     from ccr.optimize.parallel import all_cores
 
     parser.add_argument(

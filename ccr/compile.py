@@ -89,9 +89,14 @@ def _order(d: Diagnostic) -> tuple[str, int, float]:
 
 
 def plan_of(
-    path: str | os.PathLike[str], cache_dir: str | os.PathLike[str] | None = None, dt: float = DEFAULT_DT
+    path: str | os.PathLike[str],
+    cache_dir: str | os.PathLike[str] | None = None,
+    dt: float = DEFAULT_DT,
+    jobs: int = 1,
 ) -> Plan:
     """The plan of a script (compiled) or of a plan file (``.json``, loaded): what every target reads.
+
+    A script's paths are fitted in ``jobs`` processes (as :func:`compile_file`): the same plan.
 
     Raises :class:`CCRError` with a located diagnostic when the script or the file is wrong.
     """
@@ -100,4 +105,4 @@ def plan_of(
             return load_plan(path)
         except PlanFileError as exc:
             raise CCRError([Diagnostic("error", "script-error", str(exc))]) from None
-    return compile_file(path, dt=dt, cache_dir=cache_dir).plan
+    return compile_file(path, dt=dt, cache_dir=cache_dir, jobs=jobs).plan

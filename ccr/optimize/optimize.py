@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import partial
 
 from ccr.diagnostics import Diagnostic
 from ccr.ir import Motion, Path, PoseSpec, RobotType, Segment
@@ -87,6 +88,15 @@ def fit_batch(requests: Sequence[FitRequest]) -> list[CachedFit]:
     return [fit_request(r) for r in requests]
 
 
+def fit_and_store_batch(requests: Sequence[FitRequest], cache: PathCache) -> list[CachedFit]:
+    """:func:`fit_batch`, each fit also written to ``cache`` (a work unit for workers that share
+    this machine's files: writing the entries there takes that work off the serial part)."""
+    fits = fit_batch(requests)
+    for request, fit in zip(requests, fits, strict=True):
+        cache.store(request.key, fit)
+    return fits
+
+
 #: One robot's profile chain as a work unit: its segments, their paths, its type, where it stops.
 ChainJob = tuple[tuple[Segment, ...], tuple[Path | None, ...], RobotType, tuple[bool, ...]]
 
@@ -94,6 +104,15 @@ ChainJob = tuple[tuple[Segment, ...], tuple[Path | None, ...], RobotType, tuple[
 def profile_batch(chains: Sequence[ChainJob]) -> list[Chain]:
     """Profile a batch of robots' chains (a work unit, like :func:`fit_batch`)."""
     return [profile_chain_by_segment(*chain) for chain in chains]
+
+
+def profile_and_store_batch(chains: Sequence[tuple[str, ChainJob]], cache: PathCache) -> list[Chain]:
+    """:func:`profile_batch` of keyed chains, each also written to ``cache`` under its key (as
+    :func:`fit_and_store_batch`: the store's round-trip check costs about as much as profiling)."""
+    done = profile_batch([job for _, job in chains])
+    for (key, job), chain in zip(chains, done, strict=True):
+        cache.store_chain(key, chain, job[0])
+    return done
 
 
 def _profile_chains(robots: Sequence[_Robot], cache: PathCache | None, workers: Workers) -> list[Chain]:
@@ -104,10 +123,15 @@ def _profile_chains(robots: Sequence[_Robot], cache: PathCache | None, workers: 
     if cache is not None:
         chains = [cache.load_chain(key, job[0]) for key, job in zip(keys, jobs, strict=True)]
     missing = [n for n, chain in enumerate(chains) if chain is None]
-    for n, chain in zip(missing, workers.map(profile_batch, [jobs[n] for n in missing]), strict=True):
-        chains[n] = chain
+    if cache is not None and workers.local:
+        done = workers.map(partial(profile_and_store_batch, cache=cache), [(keys[n], jobs[n]) for n in missing])
+    else:
+        done = workers.map(profile_batch, [jobs[n] for n in missing])
         if cache is not None:
-            cache.store_chain(keys[n], chain, jobs[n][0])
+            for n, chain in zip(missing, done, strict=True):
+                cache.store_chain(keys[n], chain, jobs[n][0])
+    for n, chain in zip(missing, done, strict=True):
+        chains[n] = chain
     return [chain for chain in chains if chain is not None]
 
 
@@ -169,7 +193,9 @@ def _fit_waves(
         advance(sum(_walk(robot, cache, wave) for robot in robots))
         if not wave:
             return
-        fits = dict(zip(wave, workers.map(fit_batch, list(wave.values())), strict=True))
+        stored = cache is not None and workers.local
+        unit = fit_batch if cache is None or not stored else partial(fit_and_store_batch, cache=cache)
+        fits = dict(zip(wave, workers.map(unit, list(wave.values())), strict=True))
         for robot in robots:
             for i, request in robot.pending.items():
                 seg = robot.segments[i]
@@ -177,7 +203,7 @@ def _fit_waves(
                 robot.paths[i], robot.notes[i] = pose_path(seg, seg.spec, fits[request.key])
             advance(len(robot.pending))
             robot.pending.clear()
-        if cache is not None:
+        if cache is not None and not stored:
             for key, fit in fits.items():
                 cache.store(key, fit)
 

@@ -21,6 +21,7 @@ depend on ``--jobs`` or ``--scheduler``.  :class:`Workers` hides which engine ru
 from __future__ import annotations
 
 import concurrent.futures as cf
+import math
 import multiprocessing
 import os
 import threading
@@ -35,8 +36,10 @@ Result = TypeVar("Result")
 
 #: Fewer units than this run in this process: a pool's start-up costs more than they do.
 MIN_PARALLEL = 4
-#: Each worker gets about this many batches, so a slow batch at the end leaves the others busy.
-BATCHES_PER_WORKER = 6
+#: Batches shrink as the work runs out (guided self-scheduling): each takes this share of what
+#: is left per worker, so the first are big (few hand-overs) and the last small (a slow batch at
+#: the end keeps one worker busy for a short while only).
+GUIDED_SHARE = 1 / 3
 #: Seconds to wait for a Dask scheduler to answer before giving up on it; the environment
 #: variable ``CCR_SCHEDULER_TIMEOUT`` overrides it (a slow link, or a test that wants no wait).
 CONNECT_TIMEOUT = 10.0
@@ -52,6 +55,18 @@ def all_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def guided_batches(count: int, jobs: int) -> list[tuple[int, int]]:
+    """``(start, end)`` of consecutive batches covering ``count`` items for ``jobs`` workers,
+    each :data:`GUIDED_SHARE` of what is left per worker (at least one item)."""
+    bounds: list[tuple[int, int]] = []
+    start = 0
+    while start < count:
+        size = max(1, math.ceil((count - start) * GUIDED_SHARE / jobs))
+        bounds.append((start, min(count, start + size)))
+        start += size
+    return bounds
 
 
 class Workers:
@@ -72,6 +87,12 @@ class Workers:
             self._client = _dask_client(scheduler)
             self._pool = self._client.get_executor()
             self.jobs = max(1, sum(self._client.nthreads().values()))
+
+    @property
+    def local(self) -> bool:
+        """Whether units run on this machine (here or in its processes), so they may write its
+        files: the fit cache's entries are then written by the units, in parallel."""
+        return self.scheduler is None
 
     @property
     def parallel(self) -> bool:
@@ -98,8 +119,7 @@ class Workers:
                 on_done(len(items))
             return results
         pool = self._executor()
-        size = max(1, -(-len(items) // (self.jobs * BATCHES_PER_WORKER)))
-        batches = [list(items[i : i + size]) for i in range(0, len(items), size)]
+        batches = [list(items[start:end]) for start, end in guided_batches(len(items), self.jobs)]
         futures = {pool.submit(function, batch): n for n, batch in enumerate(batches)}
         out: list[list[Result] | None] = [None] * len(batches)
         try:

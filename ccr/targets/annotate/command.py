@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ccr.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK
+from ccr.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, jobs_option
 from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic_bytes
 
@@ -33,6 +33,7 @@ def add_parser(subparsers: Any) -> None:
     parser.add_argument(
         "--no-cache", action="store_true", help="re-fit every path (ignore out/.ccr-cache, which ccr compile fills)"
     )
+    jobs_option(parser, "fit paths in N processes")
     parser.set_defaults(run=run)
 
 
@@ -102,7 +103,7 @@ def _annotated(script: Path, source: str, args: argparse.Namespace, annotate: An
     from ccr.diagnostics import error
     from ccr.frontend.runner import run_source
 
-    result = compile_file(script, cache_dir=None if args.no_cache else DEFAULT_CACHE)
+    result = compile_file(script, cache_dir=None if args.no_cache else DEFAULT_CACHE, jobs=args.jobs)
     for d in result.plan.diagnostics:
         print(d.format(), file=sys.stderr)
     text: str = annotate(source, result.plan, str(script))

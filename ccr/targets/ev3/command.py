@@ -59,11 +59,12 @@ def run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def plan_document(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """The plan of a script (compiled) or a plan.json (loaded), as its plan.json document."""
+def plan_document(path: str | os.PathLike[str], jobs: int = 1) -> dict[str, Any]:
+    """The plan of a script (compiled, fitting in ``jobs`` processes) or a plan.json (loaded), as
+    its plan.json document."""
     from ccr.compile import plan_of
 
-    return plan_of(path).to_json()
+    return plan_of(path, jobs=jobs).to_json()
 
 
 def calibration_plans(type_name: str, side: float = 1.0) -> dict[str, dict[str, Any]]:

@@ -8,7 +8,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ccr.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK
+from ccr.cli import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_OK, jobs_option
 from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic
 
@@ -54,6 +54,7 @@ def add_parser(subparsers: Any) -> None:
         "--no-cache", action="store_true", help="re-fit every path (ignore out/.ccr-cache, which ccr compile fills)"
     )
     mcap.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    jobs_option(mcap, "fit a script's paths in N processes")
     mcap.set_defaults(run=run)
 
 
@@ -106,7 +107,7 @@ def _show(args: argparse.Namespace) -> Show:
     from ccr.compile import plan_of
     from ccr.targets.mcap.show import read_json, show_of, with_executed
 
-    plan = plan_of(args.input, cache_dir=None if args.no_cache else DEFAULT_CACHE)
+    plan = plan_of(args.input, cache_dir=None if args.no_cache else DEFAULT_CACHE, jobs=args.jobs)
     diagnostics = list(plan.diagnostics)
     if args.verify:
         from ccr.verify import verify

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ccr.cli import EXIT_BAD_INPUT, EXIT_OK
+from ccr.cli import EXIT_BAD_INPUT, EXIT_OK, jobs_option
 from ccr.diagnostics import CCRError
 from ccr.fileio import write_atomic
 
@@ -43,6 +43,7 @@ def add_parser(subparsers: Any) -> None:
     sim.add_argument("--open-loop", action="store_true", help="play the wheel tables without feedback")
     sim.add_argument("--out", default="out", metavar="DIR", help="output folder (default: ./out)")
     sim.add_argument("--plot", metavar="PNG", help="also draw planned and executed paths into PNG")
+    jobs_option(sim, "fit a script's paths in N processes")
     sim.set_defaults(run=run)
 
 
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         plant = load_plant(args.plant)
         settings = robot_settings(args.robots)
-        plan = plan_document(args.plan)
+        plan = plan_document(args.plan, jobs=args.jobs)
     except (ValueError, TableError) as exc:
         print(f"ccr: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -11,7 +11,7 @@ import time
 import webbrowser
 from pathlib import Path
 
-from ccr.cli import EXIT_BAD_INPUT, EXIT_OK
+from ccr.cli import EXIT_BAD_INPUT, EXIT_OK, jobs_option
 from ccr.compile import plan_of
 from ccr.frontend.srcloc import display_name
 from ccr.targets.web.server import ViewServer, ViewState
@@ -43,6 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     view.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
     view.add_argument("--no-verify", action="store_true", help="skip verification (no collision marks)")
+    jobs_option(view, "fit a script's paths in N processes")
 
 
 def _port(text: str) -> int:
@@ -63,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"ccr: error: no show at {shown}: give a script (.py) or a plan file (.json)", file=sys.stderr)
         return EXIT_BAD_INPUT
     cache = None if args.no_cache else Path(args.out) / ".ccr-cache"
-    source = ShowSource(path, functools.partial(plan_of, cache_dir=cache), cache, not args.no_verify)
+    source = ShowSource(path, functools.partial(plan_of, cache_dir=cache, jobs=args.jobs), cache, not args.no_verify)
     state = ViewState(shown)
     try:
         server = ViewServer(args.port, state)
