@@ -338,21 +338,45 @@ def measure_critical_path(path: Path, jobs: int) -> dict[str, float]:
     On a loaded machine a wall-clock ratio measures the other jobs more than the pool; CPU
     seconds per process do not depend on how many others wait for a core.
     """
+    start = time.process_time()
     script = run_script(path)
+    script_cpu = time.process_time() - start
     with tempfile.TemporaryDirectory(prefix="ccr-bench-") as tmp:
         # Each run builds its solvers as a fresh `ccr compile` does (forked workers would
         # otherwise inherit those an earlier run built).
         cc_fit._SOLVERS.clear()
         start = time.process_time()
-        compile_script(script, cache=PathCache(Path(tmp) / "serial"))
+        result = compile_script(script, cache=PathCache(Path(tmp) / "serial"))
         serial = time.process_time() - start
+        start = time.process_time()
+        result.plan.dumps()
+        dumps_cpu = time.process_time() - start
         cc_fit._SOLVERS.clear()
         workers = _TimedWorkers(jobs)
         with workers:
             start = time.process_time()
             compile_script(script, cache=PathCache(Path(tmp) / "pool"), workers=workers)
             parent = time.process_time() - start
-    return {"serial cpu": serial, "parent cpu": parent, "critical": workers.critical, "workers cpu": workers.total}
+    return {
+        "serial cpu": serial,
+        "parent cpu": parent,
+        "critical": workers.critical,
+        "workers cpu": workers.total,
+        "script cpu": script_cpu,
+        "dumps cpu": dumps_cpu,
+        "import cpu": import_cpu(),
+    }
+
+
+def import_cpu() -> float:
+    """CPU seconds a fresh interpreter spends importing what ``ccr compile`` needs (serial)."""
+    code = (
+        "import time; s = time.process_time(); import ccr.cli, ccr.compile, ccr.optimize.cc_fit, casadi; "
+        "print(time.process_time() - s)"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env)
+    return float(out.stdout)
 
 
 def report_parallel(name: str, jobs: int, t: dict[str, float]) -> None:
@@ -364,6 +388,13 @@ def report_parallel(name: str, jobs: int, t: dict[str, float]) -> None:
           f"ratio {t['cli cold j1'] / t['cli cold jN']:.2f}")
     print(f"  ccr compile  warm, unchanged {t['cli warm']:8.3f} s: cold --jobs 1 / warm "
           f"{t['cli cold j1'] / t['cli warm']:.1f}, cold --jobs {jobs} / warm {t['cli cold jN'] / t['cli warm']:.1f}")
+    report_critical_path(None, jobs, t)
+
+
+def report_critical_path(name: str | None, jobs: int, t: dict[str, float]) -> None:
+    """Print :func:`measure_critical_path`'s figures, Amdahl's cap and the load (under ``name``)."""
+    if name is not None:
+        print(f"\n{name}: fitting in parallel, {jobs} processes (CPU seconds, critical-path model)")
     if "serial cpu" in t:
         idle = t["parent cpu"] + t["critical"]
         print(
@@ -371,6 +402,19 @@ def report_parallel(name: str, jobs: int, t: dict[str, float]) -> None:
             f"parent {t['parent cpu']:.3f} s + busiest worker per wave {t['critical']:.3f} s = {idle:.3f} s "
             f"on idle cores: ratio {t['serial cpu'] / idle:.2f}; all workers {t['workers cpu']:.3f} s "
             f"(the pool's overhead: {(t['parent cpu'] + t['workers cpu']) / t['serial cpu']:.2f}x the CPU)"
+        )
+    if "script cpu" in t:
+        # Amdahl: what runs in one process whatever --jobs is, against the whole end to end.
+        serial_part = t["import cpu"] + t["script cpu"] + t["parent cpu"] + t["dumps cpu"]
+        one = t["import cpu"] + t["script cpu"] + t["serial cpu"] + t["dumps cpu"]
+        many = serial_part + t["critical"]
+        cap = one / serial_part
+        print(
+            f"  serial in every run: imports {t['import cpu']:.3f} s, running the script {t['script cpu']:.3f} s, "
+            f"the parent's share of compiling {t['parent cpu']:.3f} s, plan.dumps() {t['dumps cpu']:.3f} s "
+            f"= {serial_part:.3f} s of {one:.3f} s ({serial_part / one:.0%}); end to end on idle cores "
+            f"{one:.3f} s / {many:.3f} s: ratio {one / many:.2f}; Amdahl's cap with {jobs} cores "
+            f"{one / (serial_part + (one - serial_part) / jobs):.2f}, with any number {cap:.1f}"
         )
     print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
@@ -418,6 +462,11 @@ def main() -> None:
     ap.add_argument("--keep", metavar="FILE", help="also write the generated show to FILE")
     ap.add_argument("--parallel", action="store_true", help="only the --jobs and end-to-end figures (issue 13)")
     ap.add_argument("--jobs", type=int, default=2, help="processes of the parallel runs (default 2)")
+    ap.add_argument(
+        "--model-only",
+        action="store_true",
+        help="with --parallel: only the CPU figures (critical path), not the wall times a loaded machine spoils",
+    )
     args = ap.parse_args()
 
     warm_up()
@@ -428,8 +477,11 @@ def main() -> None:
             show.write_text(text, encoding="utf-8")
             name = f"generated show: {args.robots} robots x {args.instructions} instructions, seed {args.seed}"
             figures = measure_critical_path(show, args.jobs)
-            figures.update(measure_parallel(show, args.repeat, args.jobs))
-            report_parallel(name, args.jobs, figures)
+            if args.model_only:
+                report_critical_path(name, args.jobs, figures)
+            else:
+                figures.update(measure_parallel(show, args.repeat, args.jobs))
+                report_parallel(name, args.jobs, figures)
         return
     example, n_example = largest_example()
     report(f"largest example: {example.relative_to(ROOT)}", n_example, measure(example, args.repeat))

@@ -87,7 +87,8 @@ def _parser() -> argparse.ArgumentParser:
         "--scheduler",
         metavar="ADDRESS",
         help="fit paths on the Dask distributed cluster at ADDRESS (tcp://HOST:PORT) instead of "
-        "local processes; needs the extra ccr[dask]. The plan is the same either way",
+        "local processes; needs the extra ccr[dask]; run its workers with one thread each "
+        "(dask worker ADDRESS --nthreads 1 --nworkers N). The plan is the same either way",
     )
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
     ver = sub.add_parser(
@@ -412,21 +413,30 @@ def _child_main(work: Callable[[Job], Outcome], job: Job, sender: Connection) ->
 
 
 def _compile_work(job: CompileJob) -> Outcome:
+    import warnings
+
     from ccr.compile import compile_file
-    from ccr.optimize import WorkersError
+    from ccr.optimize import WorkersError, WorkersWarning
     from ccr.progress import TerminalProgress
 
     try:
-        result = compile_file(
-            job.script,
-            dt=job.dt,
-            cache_dir=job.cache_dir,
-            progress=None if job.quiet else TerminalProgress(),
-            jobs=job.jobs,
-            scheduler=job.scheduler,
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", WorkersWarning)
+            result = compile_file(
+                job.script,
+                dt=job.dt,
+                cache_dir=job.cache_dir,
+                progress=None if job.quiet else TerminalProgress(),
+                jobs=job.jobs,
+                scheduler=job.scheduler,
+            )
     except WorkersError as exc:
         return Outcome(bad_input=str(exc))
+    for seen in caught:  # a slow cluster is the user's to fix: one line, not Python's format
+        if issubclass(seen.category, WorkersWarning):
+            print(f"ccr: warning: {seen.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(seen.message, seen.category, seen.filename, seen.lineno)
     plan = result.plan
     segs = sum(len(rp.segments) for rp in plan.robots)
     headline = (

@@ -4,6 +4,6 @@ wheel limits) for every segment."""
 
 from ccr.optimize.cache import PathCache
 from ccr.optimize.optimize import Motions, optimize
-from ccr.optimize.parallel import Workers, WorkersError, all_cores
+from ccr.optimize.parallel import Workers, WorkersError, WorkersWarning, all_cores
 
-__all__ = ["Motions", "PathCache", "Workers", "WorkersError", "all_cores", "optimize"]
+__all__ = ["Motions", "PathCache", "Workers", "WorkersError", "WorkersWarning", "all_cores", "optimize"]

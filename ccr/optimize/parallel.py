@@ -14,8 +14,10 @@ depend on ``--jobs`` or ``--scheduler``.  :class:`Workers` hides which engine ru
 * ``scheduler="tcp://host:port"``: the same units go to an existing Dask cluster through
   :meth:`distributed.Client.get_executor`; ``dask[distributed]`` is the optional extra ``ccr[dask]``.
   Its workers must have the same CCR installed; run them with one thread each
-  (``dask worker ADDRESS --nthreads 1 --nworkers N``): the fits hold the GIL, so threads in
-  one worker process add nothing.
+  (``dask worker ADDRESS --nthreads 1 --nworkers N``): the fits hold the GIL (and a lock, as
+  neither CasADi's work memory nor IPOPT's output redirection is thread-safe), so threads in one
+  worker process add nothing.  The pool counts worker processes, not threads, and warns
+  (:class:`WorkersWarning`) when a worker runs more than one.
 """
 
 from __future__ import annotations
@@ -25,11 +27,12 @@ import math
 import multiprocessing
 import os
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any, TypeVar
 
-__all__ = ["MIN_PARALLEL", "Workers", "WorkersError", "all_cores"]
+__all__ = ["MIN_PARALLEL", "Workers", "WorkersError", "WorkersWarning", "all_cores"]
 
 Item = TypeVar("Item")
 Result = TypeVar("Result")
@@ -47,6 +50,10 @@ CONNECT_TIMEOUT = 10.0
 
 class WorkersError(Exception):
     """The work cannot be sent where it was asked to go (Dask missing, scheduler unreachable)."""
+
+
+class WorkersWarning(UserWarning):
+    """The work runs, but not as fast as it could (a Dask worker with several threads)."""
 
 
 def all_cores() -> int:
@@ -86,7 +93,20 @@ class Workers:
         if scheduler is not None:
             self._client = _dask_client(scheduler)
             self._pool = self._client.get_executor()
-            self.jobs = max(1, sum(self._client.nthreads().values()))
+            threads: dict[str, int] = self._client.nthreads()
+            # One fit at a time per worker process, whatever its threads: the batches are cut
+            # for the processes that really run in parallel.
+            self.jobs = max(1, len(threads))
+            crowded = sorted(address for address, n in threads.items() if n > 1)
+            if crowded:
+                warnings.warn(
+                    f"{len(crowded)} of the {len(threads)} Dask workers at {scheduler} run several "
+                    f"threads (e.g. {crowded[0]}: {threads[crowded[0]]}); the fits hold the GIL, so "
+                    "each worker fits one path at a time: start them with "
+                    "`dask worker ADDRESS --nthreads 1 --nworkers N` to use N cores",
+                    WorkersWarning,
+                    stacklevel=2,
+                )
 
     @property
     def local(self) -> bool:

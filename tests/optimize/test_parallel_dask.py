@@ -12,7 +12,7 @@ import pytest
 
 from ccr.cli import main
 from ccr.compile import compile_file
-from ccr.optimize import Workers, WorkersError
+from ccr.optimize import Workers, WorkersError, WorkersWarning
 from tests.optimize.test_parallel import SHOW
 
 distributed = pytest.importorskip("distributed")
@@ -101,3 +101,34 @@ def test_without_dask_the_error_says_what_to_install(monkeypatch: pytest.MonkeyP
     monkeypatch.setitem(sys.modules, "distributed", None)  # what an environment without it sees
     with pytest.raises(WorkersError, match=r"pip install 'ccr\[dask\]'"):
         Workers(scheduler="tcp://127.0.0.1:8786")
+
+
+def test_a_worker_with_several_threads_counts_once_and_is_warned_about() -> None:
+    """The fits hold the GIL: a two-thread worker fits one path at a time, so it is one job, and
+    the user hears how to start the workers instead."""
+    cluster = distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=2,
+        processes=False,
+        host="127.0.0.1",
+        protocol="tcp://",
+        dashboard_address="127.0.0.1:0",  # None means the default port, which the module's cluster holds
+        worker_dashboard_address=None,
+    )
+    try:
+        with pytest.warns(WorkersWarning, match=r"--nthreads 1 --nworkers N"):
+            workers = Workers(scheduler=cluster.scheduler_address)
+        with workers:
+            assert workers.jobs == 1
+            assert workers.map(_thread_names, list(range(8))) and not workers.local
+    finally:
+        cluster.close(timeout=10)
+
+
+def test_one_thread_workers_are_not_warned_about(scheduler: str) -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", WorkersWarning)
+        with Workers(scheduler=scheduler) as workers:
+            assert workers.jobs == 1
