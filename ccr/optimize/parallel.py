@@ -23,6 +23,7 @@ depend on ``--jobs`` or ``--scheduler``.  :class:`Workers` hides which engine ru
 from __future__ import annotations
 
 import concurrent.futures as cf
+import gc
 import math
 import multiprocessing
 import os
@@ -138,9 +139,22 @@ class Workers:
             if on_done is not None:
                 on_done(len(items))
             return results
+        starting = self._pool is None
         pool = self._executor()
         batches = [list(items[start:end]) for start, end in guided_batches(len(items), self.jobs)]
-        futures = {pool.submit(function, batch): n for n, batch in enumerate(batches)}
+        if starting and self.scheduler is None:
+            # A forked pool's processes start on the first submit. Freezing the collector first
+            # keeps what this process holds (the script, the timeline: a big heap) out of the
+            # workers' collections: otherwise each full collection there walks all of it and
+            # copies every page it touches (the "gc.freeze() before fork" of the gc docs).
+            gc.freeze()
+            try:
+                futures = {pool.submit(function, batches[0]): 0}
+            finally:
+                gc.unfreeze()
+            futures.update({pool.submit(function, batch): n for n, batch in enumerate(batches[1:], 1)})
+        else:
+            futures = {pool.submit(function, batch): n for n, batch in enumerate(batches)}
         out: list[list[Result] | None] = [None] * len(batches)
         try:
             for future in cf.as_completed(futures):

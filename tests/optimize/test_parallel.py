@@ -8,16 +8,19 @@ would give another plan.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from ccr.compile import compile_file, compile_script
 from ccr.frontend import run_source
 from ccr.optimize import PathCache, Workers, optimize
-from ccr.optimize.parallel import MIN_PARALLEL
+from ccr.optimize.parallel import MIN_PARALLEL, guided_batches
 from ccr.timeline import lower
 
 #: Two robots; each a chain of fitted moves joined by ``=`` (waves of one fit each), one move
@@ -190,3 +193,29 @@ def test_a_bad_jobs_value_is_a_bad_command_line(value: str, capsys: pytest.Captu
         main(["compile", "show.py", "--jobs", value])
     assert stop.value.code == 2
     assert "--jobs" in capsys.readouterr().err
+
+
+def _entries(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*.json"))}
+
+
+def test_pool_workers_write_the_cache_the_serial_compile_writes(show: Path, tmp_path: Path) -> None:
+    """Local workers store their own fits and profile chains: the same entries, byte for byte."""
+    compile_file(show, cache_dir=tmp_path / "one", jobs=1)
+    compile_file(show, cache_dir=tmp_path / "two", jobs=2)
+    one = _entries(tmp_path / "one")
+    assert any(name.startswith("profiles") for name in one) and len(one) > MIN_PARALLEL
+    assert _entries(tmp_path / "two") == one
+
+
+@given(st.integers(0, 5000), st.integers(1, 64))
+def test_guided_batches_cover_the_items_in_order_and_shrink(count: int, jobs: int) -> None:
+    bounds = guided_batches(count, jobs)
+    assert [start for start, _ in bounds] == [0, *(end for _, end in bounds)][: len(bounds)]
+    assert (bounds[-1][1] if bounds else 0) == count
+    sizes = [end - start for start, end in bounds]
+    assert all(size >= 1 for size in sizes)
+    assert sizes == sorted(sizes, reverse=True)
+    # The first batch leaves work for the others; the number of hand-overs grows like log(count).
+    assert not sizes or sizes[0] <= max(1, math.ceil(count / (3 * jobs)))
+    assert len(sizes) <= 3 * jobs * (math.log(count + 1) + 1)
