@@ -82,12 +82,13 @@ def _parser() -> argparse.ArgumentParser:
         help=f"sample period of the plan, {DT_RANGE[0]:g} to {DT_RANGE[1]:g} s (default {DEFAULT_DT} s)",
     )
     comp.add_argument("--no-cache", action="store_true", help="re-fit every path (ignore DIR/.ccr-cache)")
-    _jobs_option(comp, "fit paths in N processes")
+    jobs_option(comp, "fit paths in N processes")
     comp.add_argument(
         "--scheduler",
         metavar="ADDRESS",
         help="fit paths on the Dask distributed cluster at ADDRESS (tcp://HOST:PORT) instead of "
-        "local processes; needs the extra ccr[dask]. The plan is the same either way",
+        "local processes; needs the extra ccr[dask]; run its workers with one thread each "
+        "(dask worker ADDRESS --nthreads 1 --nworkers N). The plan is the same either way",
     )
     comp.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
     ver = sub.add_parser(
@@ -99,7 +100,7 @@ def _parser() -> argparse.ArgumentParser:
     ver.add_argument("plan", help="a plan.json written by `ccr compile`")
     ver.add_argument("--report", metavar="FILE", help="also write the diagnostics as JSON to FILE")
     _verify_options(ver, "")
-    _jobs_option(ver, "check robot pairs in N processes")
+    jobs_option(ver, "check robot pairs in N processes")
     ver.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
     # Target commands register themselves and set `run` (see each target's command module).
     from ccr.targets.annotate.command import add_parser as add_annotate
@@ -143,7 +144,8 @@ def _verify_options(parser: argparse.ArgumentParser, prefix: str) -> None:
     parser.add_argument("--tchecker", metavar="FILE", help=f"{prefix}export the timing model for TChecker")
 
 
-def _jobs_option(parser: argparse.ArgumentParser, what: str) -> None:
+def jobs_option(parser: argparse.ArgumentParser, what: str) -> None:
+    """Add ``-j/--jobs N`` (default: all cores) to ``parser``; the targets that compile use it too."""
     from ccr.optimize.parallel import all_cores
 
     parser.add_argument(
@@ -411,21 +413,30 @@ def _child_main(work: Callable[[Job], Outcome], job: Job, sender: Connection) ->
 
 
 def _compile_work(job: CompileJob) -> Outcome:
+    import warnings
+
     from ccr.compile import compile_file
-    from ccr.optimize import WorkersError
+    from ccr.optimize import WorkersError, WorkersWarning
     from ccr.progress import TerminalProgress
 
     try:
-        result = compile_file(
-            job.script,
-            dt=job.dt,
-            cache_dir=job.cache_dir,
-            progress=None if job.quiet else TerminalProgress(),
-            jobs=job.jobs,
-            scheduler=job.scheduler,
-        )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", WorkersWarning)
+            result = compile_file(
+                job.script,
+                dt=job.dt,
+                cache_dir=job.cache_dir,
+                progress=None if job.quiet else TerminalProgress(),
+                jobs=job.jobs,
+                scheduler=job.scheduler,
+            )
     except WorkersError as exc:
         return Outcome(bad_input=str(exc))
+    for seen in caught:  # a slow cluster is the user's to fix: one line, not Python's format
+        if issubclass(seen.category, WorkersWarning):
+            print(f"ccr: warning: {seen.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(seen.message, seen.category, seen.filename, seen.lineno)
     plan = result.plan
     segs = sum(len(rp.segments) for rp in plan.robots)
     headline = (

@@ -14,29 +14,36 @@ depend on ``--jobs`` or ``--scheduler``.  :class:`Workers` hides which engine ru
 * ``scheduler="tcp://host:port"``: the same units go to an existing Dask cluster through
   :meth:`distributed.Client.get_executor`; ``dask[distributed]`` is the optional extra ``ccr[dask]``.
   Its workers must have the same CCR installed; run them with one thread each
-  (``dask worker ADDRESS --nthreads 1 --nworkers N``): the fits hold the GIL, so threads in
-  one worker process add nothing.
+  (``dask worker ADDRESS --nthreads 1 --nworkers N``): the fits hold the GIL (and a lock, as
+  neither CasADi's work memory nor IPOPT's output redirection is thread-safe), so threads in one
+  worker process add nothing.  The pool counts worker processes, not threads, and warns
+  (:class:`WorkersWarning`) when a worker runs more than one.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import gc
+import math
 import multiprocessing
 import os
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any, TypeVar
 
-__all__ = ["MIN_PARALLEL", "Workers", "WorkersError", "all_cores"]
+__all__ = ["MIN_PARALLEL", "Workers", "WorkersError", "WorkersWarning", "all_cores"]
 
 Item = TypeVar("Item")
 Result = TypeVar("Result")
 
 #: Fewer units than this run in this process: a pool's start-up costs more than they do.
 MIN_PARALLEL = 4
-#: Each worker gets about this many batches, so a slow batch at the end leaves the others busy.
-BATCHES_PER_WORKER = 6
+#: Batches shrink as the work runs out (guided self-scheduling): each takes this share of what
+#: is left per worker, so the first are big (few hand-overs) and the last small (a slow batch at
+#: the end keeps one worker busy for a short while only).
+GUIDED_SHARE = 1 / 3
 #: Seconds to wait for a Dask scheduler to answer before giving up on it; the environment
 #: variable ``CCR_SCHEDULER_TIMEOUT`` overrides it (a slow link, or a test that wants no wait).
 CONNECT_TIMEOUT = 10.0
@@ -46,12 +53,28 @@ class WorkersError(Exception):
     """The work cannot be sent where it was asked to go (Dask missing, scheduler unreachable)."""
 
 
+class WorkersWarning(UserWarning):
+    """The work runs, but not as fast as it could (a Dask worker with several threads)."""
+
+
 def all_cores() -> int:
     """The number of cores this process may run on (the default of ``--jobs``)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):  # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def guided_batches(count: int, jobs: int) -> list[tuple[int, int]]:
+    """``(start, end)`` of consecutive batches covering ``count`` items for ``jobs`` workers,
+    each :data:`GUIDED_SHARE` of what is left per worker (at least one item)."""
+    bounds: list[tuple[int, int]] = []
+    start = 0
+    while start < count:
+        size = max(1, math.ceil((count - start) * GUIDED_SHARE / jobs))
+        bounds.append((start, min(count, start + size)))
+        start += size
+    return bounds
 
 
 class Workers:
@@ -71,7 +94,26 @@ class Workers:
         if scheduler is not None:
             self._client = _dask_client(scheduler)
             self._pool = self._client.get_executor()
-            self.jobs = max(1, sum(self._client.nthreads().values()))
+            threads: dict[str, int] = self._client.nthreads()
+            # One fit at a time per worker process, whatever its threads: the batches are cut
+            # for the processes that really run in parallel.
+            self.jobs = max(1, len(threads))
+            crowded = sorted(address for address, n in threads.items() if n > 1)
+            if crowded:
+                warnings.warn(
+                    f"{len(crowded)} of the {len(threads)} Dask workers at {scheduler} run several "
+                    f"threads (e.g. {crowded[0]}: {threads[crowded[0]]}); the fits hold the GIL, so "
+                    "each worker fits one path at a time: start them with "
+                    "`dask worker ADDRESS --nthreads 1 --nworkers N` to use N cores",
+                    WorkersWarning,
+                    stacklevel=2,
+                )
+
+    @property
+    def local(self) -> bool:
+        """Whether units run on this machine (here or in its processes), so they may write its
+        files: the fit cache's entries are then written by the units, in parallel."""
+        return self.scheduler is None
 
     @property
     def parallel(self) -> bool:
@@ -97,10 +139,22 @@ class Workers:
             if on_done is not None:
                 on_done(len(items))
             return results
+        starting = self._pool is None
         pool = self._executor()
-        size = max(1, -(-len(items) // (self.jobs * BATCHES_PER_WORKER)))
-        batches = [list(items[i : i + size]) for i in range(0, len(items), size)]
-        futures = {pool.submit(function, batch): n for n, batch in enumerate(batches)}
+        batches = [list(items[start:end]) for start, end in guided_batches(len(items), self.jobs)]
+        if starting and self.scheduler is None:
+            # A forked pool's processes start on the first submit. Freezing the collector first
+            # keeps what this process holds (the script, the timeline: a big heap) out of the
+            # workers' collections: otherwise each full collection there walks all of it and
+            # copies every page it touches (the "gc.freeze() before fork" of the gc docs).
+            gc.freeze()
+            try:
+                futures = {pool.submit(function, batches[0]): 0}
+            finally:
+                gc.unfreeze()
+            futures.update({pool.submit(function, batch): n for n, batch in enumerate(batches[1:], 1)})
+        else:
+            futures = {pool.submit(function, batch): n for n, batch in enumerate(batches)}
         out: list[list[Result] | None] = [None] * len(batches)
         try:
             for future in cf.as_completed(futures):
