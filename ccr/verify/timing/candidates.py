@@ -31,8 +31,13 @@ _SAT_CHUNK = 100_000
 
 @dataclass
 class Hit:
-    """A confirmed conflict of two robots' pieces ``ia`` and ``ib``: the leaf spans, their
-    planned times and an admissible timing that puts them at the same place at once."""
+    """A confirmed conflict of two robots' pieces ``ia`` and ``ib``: the leaf spans and their
+    planned times.
+
+    The admissible timing that puts them at the same place at once (the report's witness) is
+    found by :meth:`witness_on` when asked: an episode reports the witness of its closest hit
+    only, and finding one costs more than deciding that one exists.
+    """
 
     a: str
     b: str
@@ -42,10 +47,29 @@ class Hit:
     span_b: Span
     ta: tuple[float, float]
     tb: tuple[float, float]
-    witness: Witness
     # Positions for the drift bisection: the cells' boundaries, or points inside them (near misses).
     pos_a: PosSpan | None = None
     pos_b: PosSpan | None = None
+    #: The witness when it came for free (sub-intervals that overlap in the plan itself).
+    witness: Witness | None = None
+
+    @property
+    def positions(self) -> tuple[PosSpan, PosSpan]:
+        """The positions of both robots that were decided: inside the cells or their boundaries."""
+        return (
+            self.pos_a if self.pos_a is not None else self.span_a,
+            self.pos_b if self.pos_b is not None else self.span_b,
+        )
+
+    def witness_on(self, net: TimingNetwork) -> Witness:
+        """The admissible timing of ``net`` (the network that confirmed the hit) that makes it."""
+        if self.witness is not None:
+            return self.witness
+        pa, pb = self.positions
+        found = net.can_overlap_at(self.a, pa, self.b, pb)
+        if found is None:  # the network said yes to the very same question
+            raise AssertionError(f"drift analysis: the hit of {self.a} and {self.b} has no witness")
+        return found
 
 
 def _candidates(ma: RobotPieces, mb: RobotPieces, wa: Windows, wb: Windows) -> list[tuple[int, int]]:
@@ -150,7 +174,7 @@ def _near_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
         pair.stats["near_misses"] += 1
         got = near_miss(pair.net, pair.geo, sa, sb, pair.stats)
         if got is not None:
-            return Hit(a, b, pia, pib, sa.span(), sb.span(), got.ta, got.tb, got.witness, got.pos_a, got.pos_b)
+            return Hit(a, b, pia, pib, sa.span(), sb.span(), got.ta, got.tb, got.pos_a, got.pos_b, got.witness)
     return None
 
 
@@ -170,9 +194,10 @@ def _apart_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
         k = int(live[0])
         sa, sb = pair.sides(int(apart[k]))
         pair.stats["queries"] += 1
-        wit = pair.net.can_overlap(sa.robot, sa.span(), sb.robot, sb.span())
-        if wit is not None:
-            return Hit(sa.robot, sb.robot, pia, pib, sa.span(), sb.span(), sa.times(), sb.times(), wit)
+        # Yes or no only (the witness hunt along shifted whole-show timings is for the reported
+        # hit, later: :meth:`Hit.witness_on`).
+        if pair.net.can_overlap(sa.robot, sa.span(), sb.robot, sb.span(), prefilter=False) is not None:
+            return Hit(sa.robot, sb.robot, pia, pib, sa.span(), sb.span(), sa.times(), sb.times())
         if fa[k]:
             alive &= ~(fa & (ja <= ja[k]) & (jb >= jb[k]))
         else:

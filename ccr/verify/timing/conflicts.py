@@ -122,9 +122,8 @@ def _scaled_overlap(net: TimingNetwork, scale: float, h: Hit, cache: dict[float,
         scaled = net.with_drift({r: e * scale for r, e in net.drift.items()})
         if shared:
             cache[scale] = scaled
-    pa = h.pos_a if h.pos_a is not None else h.span_a
-    pb = h.pos_b if h.pos_b is not None else h.span_b
-    return scaled.can_overlap_at(h.a, pa, h.b, pb, prefilter=shared) is not None
+    pa, pb = h.positions
+    return scaled.can_overlap_at(h.a, pa, h.b, pb, prefilter=False) is not None
 
 
 def _min_drift(net: TimingNetwork, h: Hit, cache: dict[float, TimingNetwork]) -> float:
@@ -189,7 +188,7 @@ def _measure(
         segments_second=tuple(segs_b if a_first else segs_a),
         gap=max(gap, 0.0),
         min_drift=scale * base,
-        witness=closest.witness,
+        witness=closest.witness_on(net),
         t_start=t_start,
         # A robot at rest after its last move is in the place until the show ends: the window
         # then closes at the latest the show can end under drift, not where it opened.

@@ -30,13 +30,14 @@ _Node = tuple[float, float, float, float]
 @dataclass(frozen=True)
 class NearHit:
     """A near miss that some admissible timing turns into a contact: the planned sub-intervals
-    of both robots, their chain positions and the timing."""
+    of both robots and their chain positions; the timing when it is the plan's own (``None``:
+    ask the network on the positions)."""
 
     ta: tuple[float, float]
     tb: tuple[float, float]
     pos_a: PosSpan
     pos_b: PosSpan
-    witness: Witness
+    witness: Witness | None
 
 
 def _plan_witness(sa: Side, sb: Side, pa: PosSpan, pb: PosSpan, node: _Node) -> Witness:
@@ -86,17 +87,18 @@ def near_miss(
             continue
         pa, pb = sa.positions(x0, x1), sb.positions(y0, y1)
         gap = max(y0 - x1, x0 - y1)
-        w: Witness | None = None
-        if gap >= -1e-9:
-            stats["queries"] += 1
-            w = net.can_overlap_at(sa.robot, pa, sb.robot, pb)
-            if w is None:
-                continue
         fine_a = not sa.moving or x1 - x0 <= NEAR_RESOLUTION
         fine_b = not sb.moving or y1 - y0 <= NEAR_RESOLUTION
-        if (fine_a and fine_b) or nodes >= _NEAR_BUDGET:
+        last = (fine_a and fine_b) or nodes >= _NEAR_BUDGET
+        if gap >= -1e-9:
+            stats["queries"] += 1
+            # Yes or no only: the exact search answers without the witness hunt along shifted
+            # whole-show timings (the reported hit's witness is found later, on these positions).
+            if net.can_overlap_at(sa.robot, pa, sb.robot, pb, prefilter=False) is None:
+                continue
+        if last:
             # Overlapping in the plan itself (no query asked): the plan's times are the witness.
-            witness = w if w is not None else _plan_witness(sa, sb, pa, pb, node)
+            witness = None if gap >= -1e-9 else _plan_witness(sa, sb, pa, pb, node)
             return NearHit((x0, x1), (y0, y1), pa, pb, witness)
         stack.extend(_halves(node, fine_a, fine_b))
     return None
