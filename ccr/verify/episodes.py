@@ -256,9 +256,20 @@ def has_episode(
     return run_search(_hidden_contacts(t, f, delta, thr), f_at, delta_between)[2]
 
 
-def pair_episodes(a: RobotMotion, b: RobotMotion, s0: int, s1: int, clearance: float) -> list[Episode]:
-    """Episodes in which robots ``a`` and ``b`` come closer than ``clearance`` at equal times,
-    between samples ``s0`` and ``s1`` (inclusive) of their common grid."""
+@dataclass(frozen=True, slots=True)
+class _PairInputs:
+    """What an episode search of two robots at equal times starts from (samples ``s0..s1``)."""
+
+    t: FloatArray
+    f: FloatArray
+    delta: FloatArray
+    dist_at: DistanceFn
+    bound: BoundFn
+
+
+def _pair_inputs(a: RobotMotion, b: RobotMotion, s0: int, s1: int) -> _PairInputs:
+    """Exact distances at the samples, their motion bounds, and the functions that evaluate both
+    between samples, for robots ``a`` and ``b`` between samples ``s0`` and ``s1`` (inclusive)."""
 
     def dist_at(times: FloatArray) -> FloatArray:
         return rect_signed_distance(a.corners_at(times), b.corners_at(times))
@@ -269,19 +280,17 @@ def pair_episodes(a: RobotMotion, b: RobotMotion, s0: int, s1: int, clearance: f
     sl = slice(s0, s1 + 1)
     f = rect_signed_distance(a.corners[sl], b.corners[sl])
     delta = a.delta[s0:s1] + b.delta[s0:s1]
-    return find_episodes(a.grid[sl], f, delta, dist_at, bound, clearance)
+    return _PairInputs(a.grid[sl], f, delta, dist_at, bound)
+
+
+def pair_episodes(a: RobotMotion, b: RobotMotion, s0: int, s1: int, clearance: float) -> list[Episode]:
+    """Episodes in which robots ``a`` and ``b`` come closer than ``clearance`` at equal times,
+    between samples ``s0`` and ``s1`` (inclusive) of their common grid."""
+    p = _pair_inputs(a, b, s0, s1)
+    return find_episodes(p.t, p.f, p.delta, p.dist_at, p.bound, clearance)
 
 
 def pair_touch(a: RobotMotion, b: RobotMotion, s0: int, s1: int, clearance: float) -> bool:
     """``bool(pair_episodes(a, b, s0, s1, clearance))``, answered by :func:`has_episode`."""
-
-    def dist_at(times: FloatArray) -> FloatArray:
-        return rect_signed_distance(a.corners_at(times), b.corners_at(times))
-
-    def bound(ta: FloatArray, tb: FloatArray) -> FloatArray:
-        return a.delta_between(ta, tb) + b.delta_between(ta, tb)
-
-    sl = slice(s0, s1 + 1)
-    f = rect_signed_distance(a.corners[sl], b.corners[sl])
-    delta = a.delta[s0:s1] + b.delta[s0:s1]
-    return has_episode(a.grid[sl], f, delta, dist_at, bound, clearance)
+    p = _pair_inputs(a, b, s0, s1)
+    return has_episode(p.t, p.f, p.delta, p.dist_at, p.bound, clearance)
