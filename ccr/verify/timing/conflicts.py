@@ -112,9 +112,10 @@ def _scaled_overlap(net: TimingNetwork, scale: float, h: Hit, cache: dict[float,
     """Can the pair of ``h`` meet when every robot's drift is ``scale`` times its own?
 
     Bisections all start from [0, 1] and halve, so their first scales are the same few dyadic
-    fractions for every episode: those networks (with their earliest and latest schedules, the
-    cheap prefilter) are built once and shared.  Deeper scales are nearly unique to one episode;
-    there a fresh network answers without the two whole-show simulations of the prefilter.
+    fractions for every episode: those networks (their bands per robot) are built once and
+    shared.  Only yes or no matters here, so every scale asks the exact search alone: the
+    prefilter's simulations of the whole show (earliest, latest and shifted timings) are what
+    finds witnesses cheaply, and no witness is kept.
     """
     shared = (scale * _SHARED_SCALE_DENOMINATOR).is_integer()
     scaled = cache.get(scale) if shared else None
