@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 from ccr.compile import compile_source
 from ccr.schedule import Plan
+from ccr.verify.stn import PosSpan, TimingNetwork, Witness
 from ccr.verify.timing import TimingReport, analyze_timing
 from tests.scripts_gen import examples
 
@@ -112,3 +113,25 @@ def test_crowded_shows(robots: int, instructions: int, seed: int, sync_every: in
 def test_small_crowded_shows_of_any_shape(robots: int, instructions: int, seed: int, sync_every: int) -> None:
     source = show_source(robots, instructions, seed, sync_every)
     check_show(compile_source(source, "crowded.py").plan)
+
+
+@pytest.mark.parametrize(("robots", "instructions", "seed", "sync_every"), [(4, 40, 2, 10), (3, 40, 3, 1000)])
+def test_yes_or_no_without_the_prefilter_gives_the_same_report(
+    monkeypatch: pytest.MonkeyPatch, robots: int, instructions: int, seed: int, sync_every: int
+) -> None:
+    """The candidate search and the drift bisection ask the exact search alone and find a witness
+    only for each episode's closest pair: the report is the one of asking every question with the
+    cheap tests in front, each witness found where its pair is confirmed."""
+    plan = compile_source(show_source(robots, instructions, seed, sync_every), "crowded.py").plan
+    fast = analyze_timing(plan, drift=DRIFT)
+    assert fast.conflicts
+    original = TimingNetwork.can_overlap_at
+
+    def always_prefiltered(
+        self: TimingNetwork, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, prefilter: bool = True
+    ) -> Witness | None:
+        del prefilter
+        return original(self, a, span_a, b, span_b, prefilter=True)
+
+    monkeypatch.setattr(TimingNetwork, "can_overlap_at", always_prefiltered)
+    assert verdict(analyze_timing(plan, drift=DRIFT)) == verdict(fast)
