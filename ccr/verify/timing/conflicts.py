@@ -112,9 +112,10 @@ def _scaled_overlap(net: TimingNetwork, scale: float, h: Hit, cache: dict[float,
     """Can the pair of ``h`` meet when every robot's drift is ``scale`` times its own?
 
     Bisections all start from [0, 1] and halve, so their first scales are the same few dyadic
-    fractions for every episode: those networks (with their earliest and latest schedules, the
-    cheap prefilter) are built once and shared.  Deeper scales are nearly unique to one episode;
-    there a fresh network answers without the two whole-show simulations of the prefilter.
+    fractions for every episode: those networks (their bands per robot) are built once and
+    shared.  Only yes or no matters here, so every scale asks the exact search alone: the
+    prefilter's simulations of the whole show (earliest, latest and shifted timings) are what
+    finds witnesses cheaply, and no witness is kept.
     """
     shared = (scale * _SHARED_SCALE_DENOMINATOR).is_integer()
     scaled = cache.get(scale) if shared else None
@@ -122,9 +123,8 @@ def _scaled_overlap(net: TimingNetwork, scale: float, h: Hit, cache: dict[float,
         scaled = net.with_drift({r: e * scale for r, e in net.drift.items()})
         if shared:
             cache[scale] = scaled
-    pa = h.pos_a if h.pos_a is not None else h.span_a
-    pb = h.pos_b if h.pos_b is not None else h.span_b
-    return scaled.can_overlap_at(h.a, pa, h.b, pb, prefilter=shared) is not None
+    pa, pb = h.positions
+    return scaled.can_overlap_at(h.a, pa, h.b, pb, prefilter=False) is not None
 
 
 def _min_drift(net: TimingNetwork, h: Hit, cache: dict[float, TimingNetwork]) -> float:
@@ -189,7 +189,7 @@ def _measure(
         segments_second=tuple(segs_b if a_first else segs_a),
         gap=max(gap, 0.0),
         min_drift=scale * base,
-        witness=closest.witness,
+        witness=closest.witness_on(net),
         t_start=t_start,
         # A robot at rest after its last move is in the place until the show ends: the window
         # then closes at the latest the show can end under drift, not where it opened.
