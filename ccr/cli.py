@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 from ccr.defaults import DEFAULT_CLEARANCE, DEFAULT_DRIFT, DEFAULT_DT
 from ccr.diagnostics import CCRError, Diagnostic, error, one_line, report_json
-from ccr.fileio import write_atomic
+from ccr.fileio import pending_file, write_atomic
 
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
@@ -271,7 +271,7 @@ class Outcome:
     bad_input: str | None = None  # a command-line problem found in the child (an unreachable --scheduler)
     internal: str | None = None  # "Type: message" of an exception from inside CCR
     trace: str = ""
-    plan_json: str = ""
+    plan_bytes: int = 0  # the size of the plan text the child wrote into CompileJob.plan_file
     headline: str = ""  # the "compiled ..." line
     source: str = ""
     duration: float = 0.0
@@ -289,6 +289,7 @@ class CompileJob:
     """The compile's arguments, as the child needs them."""
 
     script: str
+    plan_file: str  # the absolute path of the parent's temporary file the child writes the plan into
     dt: float
     cache_dir: str | None
     quiet: bool
@@ -412,6 +413,7 @@ def _child_main(work: Callable[[Job], Outcome], job: Job, sender: Connection) ->
 
 def _compile_work(job: CompileJob) -> Outcome:
     from ccr.compile import compile_file
+    from ccr.fileio import write_chunks_into
     from ccr.optimize import WorkersError
     from ccr.progress import TerminalProgress
 
@@ -432,8 +434,12 @@ def _compile_work(job: CompileJob) -> Outcome:
         f"compiled {plan.source}: {len(plan.robots)} robot{'s' if len(plan.robots) != 1 else ''}, "
         f"{segs} segments, {len(plan.barriers)} barriers, show time {plan.duration:.2f} s"
     )
+    # Written here, piece by piece, rather than sent: the text of a big show is hundreds of
+    # megabytes, which a whole string, its pickle and the parent's copy would hold three times.
+    with open(job.plan_file, "wb") as handle:
+        plan_bytes = write_chunks_into(handle, plan.json_chunks())
     outcome = Outcome(
-        plan_json=plan.dumps(),
+        plan_bytes=plan_bytes,
         headline=headline,
         source=plan.source,
         duration=plan.duration,
@@ -508,23 +514,31 @@ def _compile(args: argparse.Namespace) -> int:
     problem = problem or output_path_problem({"the script": Path(args.script).absolute()}, outputs)
     if problem:
         return _bad(problem)
-    job = CompileJob(
-        script=args.script,
-        dt=args.dt,
-        cache_dir=None if args.no_cache else str(out_dir / ".ccr-cache"),
-        quiet=args.quiet,
-        verify=args.verify,
-        clearance=args.clearance,
-        drift=args.drift,
-        export_models=bool(args.uppaal or args.tchecker),
-        jobs=args.jobs,
-        scheduler=args.scheduler,
-    )
-    outcome = run_in_child(_compile_work, job)
-    report = outputs.get("--report")
-    if outcome.errors or outcome.internal or outcome.bad_input:
-        return _failed(outcome, report)
-    write_atomic(out_dir / "plan.json", outcome.plan_json)
+    # The child writes the plan into a temporary file beside plan.json, which this process puts
+    # in place only after the child has reported success (and removes otherwise, Ctrl-C too).
+    with pending_file(outputs["--out"]) as pending_plan:
+        job = CompileJob(
+            script=args.script,
+            plan_file=str(pending_plan.temporary.absolute()),
+            dt=args.dt,
+            cache_dir=None if args.no_cache else str(out_dir / ".ccr-cache"),
+            quiet=args.quiet,
+            verify=args.verify,
+            clearance=args.clearance,
+            drift=args.drift,
+            export_models=bool(args.uppaal or args.tchecker),
+            jobs=args.jobs,
+            scheduler=args.scheduler,
+        )
+        outcome = run_in_child(_compile_work, job)
+        report = outputs.get("--report")
+        if outcome.errors or outcome.internal or outcome.bad_input:
+            return _failed(outcome, report)
+        written = pending_plan.temporary.stat().st_size
+        if written != outcome.plan_bytes:
+            # Something in the child (a thread the script left running) wrote to the file too.
+            raise RuntimeError(f"the plan file has {written} bytes, the worker wrote {outcome.plan_bytes}")
+        pending_plan.commit()
     _write_results(outcome, outputs)
     if not args.quiet:
         print(f"{one_line(outcome.headline)} -> {out_dir / 'plan.json'}")

@@ -13,7 +13,8 @@ import os
 import stat
 import tempfile
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
@@ -42,21 +43,7 @@ def write_atomic_chunks(path: str | os.PathLike[str], chunks: Iterable[str]) -> 
     A large document (a plan.json of hundreds of megabytes) never exists as one string; if
     producing a chunk fails, the temporary file is removed and ``path`` is left as it was.
     """
-
-    def write(handle: BinaryIO) -> None:
-        pending: list[bytes] = []
-        size = 0
-        for chunk in chunks:
-            data = chunk.encode("utf-8")
-            pending.append(data)
-            size += len(data)
-            # Small pieces are gathered into writes of about a megabyte (fewer system calls).
-            if size >= _WRITE_SIZE:
-                handle.write(b"".join(pending))
-                pending, size = [], 0
-        handle.write(b"".join(pending))
-
-    _write_atomic(path, write)
+    _write_atomic(path, lambda handle: write_chunks_into(handle, chunks))
 
 
 #: Bytes gathered before :func:`write_atomic_chunks` writes them.
@@ -64,19 +51,64 @@ _WRITE_SIZE = 1 << 20
 
 
 def _write_atomic(path: str | os.PathLike[str], write: Callable[[BinaryIO], object]) -> None:
+    with pending_file(path) as pending:
+        with open(pending.temporary, "wb") as handle:
+            write(handle)
+        pending.commit()
+
+
+@dataclass(frozen=True)
+class PendingFile:
+    """An output being written: ``temporary`` takes the text, :meth:`commit` puts it at ``target``."""
+
+    target: Path
+    temporary: Path
+
+    def commit(self) -> None:
+        """Replace ``target`` with the temporary file in one step (readers see one or the other)."""
+        os.replace(self.temporary, self.target)
+
+
+@contextlib.contextmanager
+def pending_file(path: str | os.PathLike[str]) -> Iterator[PendingFile]:
+    """A temporary file beside ``path``, already with the final file's permissions, for the block
+    (or a process the block starts) to fill; the block ends with :meth:`PendingFile.commit`, and
+    however else it is left (an exception, Ctrl-C, no commit) the temporary file is removed.
+
+    ``ccr compile`` lets its worker process write the plan here, so hundreds of megabytes of
+    plan text are neither held nor sent between processes; the temporary name carries this
+    process's id, so other writers leave it alone while this process lives.
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(target)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp")
+    temporary = Path(tmp)
     try:
-        with os.fdopen(fd, "wb") as handle:
-            os.fchmod(handle.fileno(), _mode_for(target))
-            write(handle)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        os.fchmod(fd, _mode_for(target))
+        os.close(fd)
+        yield PendingFile(target, temporary)
+    finally:
+        if os.path.lexists(temporary):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(temporary)
+
+
+def write_chunks_into(handle: BinaryIO, chunks: Iterable[str]) -> int:
+    """Write the text ``chunks`` to ``handle`` as UTF-8, gathered into writes of about a megabyte
+    (fewer system calls); returns the number of bytes written."""
+    pending: list[bytes] = []
+    size = total = 0
+    for chunk in chunks:
+        data = chunk.encode("utf-8")
+        pending.append(data)
+        size += len(data)
+        if size >= _WRITE_SIZE:
+            handle.write(b"".join(pending))
+            total += size
+            pending, size = [], 0
+    handle.write(b"".join(pending))
+    return total + size
 
 
 def _mode_for(target: Path) -> int:

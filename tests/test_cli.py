@@ -246,6 +246,22 @@ def test_bad_script_exit_2_located_no_output(
         assert errors[0]["src"] == [{"file": "show.py", "line": bad.line}]
 
 
+def test_the_written_plan_is_the_librarys_plan_text_even_if_the_script_tampers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The worker writes plan.json's text into the command's temporary file: the same bytes as
+    ``Plan.dumps``, whatever the script wrote into that file while it ran."""
+    from ccr.compile import compile_file
+
+    monkeypatch.chdir(tmp_path)
+    tamper = "import pathlib\nfor p in pathlib.Path('out').glob('.plan.json.*.tmp'):\n    p.write_text('forged')\n"
+    _write(tmp_path, GOOD + tamper)
+    assert main(["compile", "show.py", "--out", "out", "-q", "--no-cache"]) == 0, capsys.readouterr().err
+    expected = compile_file(tmp_path / "show.py").plan.dumps().encode("utf-8")
+    assert (tmp_path / "out" / "plan.json").read_bytes() == expected
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["plan.json"]
+
+
 def test_failed_compile_keeps_the_previous_plan(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

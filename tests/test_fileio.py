@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from ccr.fileio import STALE_AFTER, write_atomic, write_atomic_chunks
+from ccr.fileio import STALE_AFTER, pending_file, write_atomic, write_atomic_chunks
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -54,6 +54,27 @@ def test_a_failing_chunk_leaves_the_old_file_and_no_temporary(tmp_path: Path) ->
     with pytest.raises(ValueError, match="JSON compliant"):
         write_atomic_chunks(target, chunks())
     assert target.read_text(encoding="utf-8") == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]
+
+
+def test_a_pending_file_takes_the_place_of_the_target_only_when_committed(tmp_path: Path) -> None:
+    target = tmp_path / "plan.json"
+    target.write_text("old", encoding="utf-8")
+    target.chmod(0o640)
+    with pending_file(target) as pending:
+        assert pending.temporary.parent == tmp_path and str(os.getpid()) in pending.temporary.name
+        assert stat.S_IMODE(pending.temporary.stat().st_mode) == 0o640  # ready for another process
+        pending.temporary.write_text("abandoned", encoding="utf-8")
+    assert target.read_text(encoding="utf-8") == "old"
+    with pytest.raises(KeyboardInterrupt), pending_file(target) as pending:
+        pending.temporary.write_text("interrupted", encoding="utf-8")
+        raise KeyboardInterrupt
+    assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]
+    with pending_file(target) as pending:
+        pending.temporary.write_text("new", encoding="utf-8")
+        pending.commit()
+    assert target.read_text(encoding="utf-8") == "new"
+    assert stat.S_IMODE(target.stat().st_mode) == 0o640
     assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]
 
 
