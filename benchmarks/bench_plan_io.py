@@ -1,6 +1,7 @@
 """Running long scripts, writing and reading plan.json, and peak memory: this tree against another.
 
     python benchmarks/bench_plan_io.py --reference /work/main [--sparse 8x200 8x800] [--cache DIR]
+    python benchmarks/bench_plan_io.py --reference /work/main --memory [sparse:8x200 short:8x3200 ...]
 
 Every figure is measured twice in the same run, once with this tree's ``ccr`` and once with the
 reference tree's (``--reference``, for example the main checkout before a change), each in a
@@ -18,6 +19,15 @@ loaded machine disturbs less than wall time.
 * ``load``: ``load_plan`` of that plan.json in a fresh child: seconds and peak memory.
 
 The plan files of both trees are compared byte for byte.
+
+``--memory`` measures the commands instead: ``ccr compile SHOW --out DIR -q --jobs 1`` and then
+``ccr verify DIR/plan.json -q --jobs 1``, each run by ``ccr.cli.main`` in a fresh child, which
+reports its own peak (the ``ccr`` process, ``ru_maxrss`` of ``RUSAGE_SELF``), its worker's
+(``RUSAGE_CHILDREN``) and the CPU seconds of both.  Shows are ``sparse:RxN``
+(``generate_show(R, N, 1)``) or ``short:RxN`` (:func:`short_show`: R robots x N short moves, for
+sizes whose sparse show would last past the four-hour limit; ``short:8x12500`` is the issue's
+100k-instruction script).  Each show is compiled once first, so both trees' compiles read a warm
+fit cache (the folder's ``.ccr-cache``).  Reports and plans of both trees are compared byte for byte.
 """
 
 from __future__ import annotations
@@ -105,6 +115,84 @@ def flat_script(n: int) -> str:
     )
 
 
+_COMMAND = """
+import json, resource, sys
+import ccr
+assert ccr.__file__.startswith(sys.argv[1]), (ccr.__file__, sys.argv[1])
+from ccr.cli import main
+code = main(sys.argv[2:])
+me = resource.getrusage(resource.RUSAGE_SELF)
+worker = resource.getrusage(resource.RUSAGE_CHILDREN)
+cpu = me.ru_utime + me.ru_stime + worker.ru_utime + worker.ru_stime
+print(json.dumps({"code": code, "parent_mb": me.ru_maxrss / 1024, "worker_mb": worker.ru_maxrss / 1024, "cpu": cpu}))
+"""
+
+
+def short_show(robots: int, per_robot: int) -> str:
+    """``robots`` robots in lanes 1 m apart, each ``per_robot`` moves of 1 cm alternating
+    forwards and backwards, a full barrier every 20 instructions (as ``generate_show``)."""
+    lines = ["from ccr import *", f"scene(width={robots + 1}, depth=5)"]
+    for i in range(robots):
+        lines += [
+            f"r{i} = robot('R{i}', color({40 + 25 * i % 200}, 100, 120))",
+            f"initialPose(r{i}, {i + 1}, 2.5, north)",
+        ]
+    for k in range(per_robot):
+        kind = "move" if k % 2 == 0 else "moveBacking"
+        lines += [f"{kind}(r{i}, 0.01)" for i in range(robots)]
+        if k % 20 == 19:
+            lines.append("synchronize()")
+    return "\n".join(lines) + "\n"
+
+
+def show_text(spec: str) -> str:
+    """The script of a ``--memory`` show: ``sparse:RxN`` or ``short:RxN``."""
+    kind, size = spec.split(":")
+    robots, instructions = (int(v) for v in size.split("x"))
+    return generate_show(robots, instructions, 1)[0] if kind == "sparse" else short_show(robots, instructions)
+
+
+def measure_memory(trees: dict[str, Path], shows: list[str], work: Path) -> None:
+    """Peak memory and CPU seconds of ``ccr compile`` and ``ccr verify`` per show and tree."""
+    print("ccr compile / ccr verify (--jobs 1, warm fit cache): peak MB of the ccr process and of its worker, CPU s")
+    heads = ("show", "MB file", "tree", "compile MB", "worker MB", "CPU s", "verify MB", "worker MB", "CPU s")
+    widths = (14, 8, 10, 10, 10, 7, 10, 10, 7)
+    print(" ".join(f"{h:>{w}}" for h, w in zip(heads, widths, strict=True)))
+    for spec in shows:
+        script = work / f"{spec.replace(':', '_')}.py"
+        script.write_text(show_text(spec), encoding="utf-8")
+        out = work / f"out_{spec.replace(':', '_')}"
+        first = next(iter(trees.values()))
+        run_child(first, _COMMAND, str(first), "compile", str(script), "--out", str(out), "-q", "--jobs", "1")
+        results = []
+        for name, tree in trees.items():
+            c = run_child(tree, _COMMAND, str(tree), "compile", str(script), "--out", str(out), "-q", "--jobs", "1")
+            plan = (out / "plan.json").read_bytes()
+            report = out / f"report_{name.replace(' ', '_')}.json"
+            v = run_child(
+                tree,
+                _COMMAND,
+                str(tree),
+                "verify",
+                str(out / "plan.json"),
+                "-q",
+                "--jobs",
+                "1",
+                "--report",
+                str(report),
+            )
+            results.append((plan, report.read_bytes()))
+            print(
+                f"{spec:>14} {len(plan) / 1e6:>8.1f} {name:>10} {c['parent_mb']:>10.0f} {c['worker_mb']:>10.0f} "
+                f"{c['cpu']:>7.1f} {v['parent_mb']:>10.0f} {v['worker_mb']:>10.0f} {v['cpu']:>7.1f}"
+                + ("" if c["code"] == 0 and v["code"] in (0, 1) else f"  exit {c['code']}/{v['code']}")
+            )
+        print(
+            f"{'':>14} plan.json identical: {results[0][0] == results[1][0]}, report identical: "
+            f"{results[0][1] == results[1][1]}"
+        )
+
+
 def main() -> None:
     """Measure and print the tables."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -113,8 +201,13 @@ def main() -> None:
     ap.add_argument("--lines", nargs="*", type=int, default=[1600, 6400, 25600], help="flat script sizes")
     ap.add_argument("--cache", type=Path, help="fit caches per show (DIR/8x200, ...), kept between runs")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--memory", nargs="*", help="measure ccr compile / verify of these shows (sparse:RxN, short:RxN)")
     args = ap.parse_args()
     trees = {"reference": args.reference.resolve(), "this tree": ROOT}
+    if args.memory is not None:
+        with tempfile.TemporaryDirectory(prefix="ccr-bench-mem-") as tmp:
+            measure_memory(trees, args.memory or ["sparse:8x200", "sparse:8x800", "short:8x3200"], Path(tmp))
+        return
     with tempfile.TemporaryDirectory(prefix="ccr-bench-io-") as tmp:
         work = Path(tmp)
         print("frontend (run_script of a flat script), CPU s, best of", args.repeat)

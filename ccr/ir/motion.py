@@ -22,25 +22,22 @@ class Profile:
     """Progress along a path in time, exactly: piecewise-cubic s(t) from s = 0 at speed ``v0``.
 
     ``pieces`` is the exact representation (what ``plan.json`` stores, so a loaded plan drives
-    exactly like the compiled one); ``t, s, v, a`` are its tabulation at about
-    :data:`~ccr.defaults.PROFILE_STEP`, with s non-decreasing from 0 to ``length`` exactly and
-    ``v = ds/dt >= 0``. The sign of the robot's velocity comes from the path's gear.
+    exactly like the compiled one).  The profile is driven through its tabulation at about
+    :data:`~ccr.defaults.PROFILE_STEP` (:meth:`tabulation`: s non-decreasing from 0 to ``length``
+    exactly, ``v = ds/dt >= 0``), interpolated by :meth:`at`.  The sign of the robot's velocity
+    comes from the path's gear.
+
+    The tabulation is not kept: at 200 samples a second it outweighed the plan's own samples
+    (167 MB for 8 robots x 800 instructions).  :meth:`at` computes just the stretch of it around
+    the times asked for, which gives the very numbers the whole table would.
     """
 
     pieces: tuple[ProfilePiece, ...]
     v0: float
     length: float
-    t: FloatArray = field(init=False, repr=False, compare=False)
-    s: FloatArray = field(init=False, repr=False, compare=False)
-    v: FloatArray = field(init=False, repr=False, compare=False)
-    a: FloatArray = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        t, s, v, a = _tabulate(self.pieces, self.v0, self.length)
-        object.__setattr__(self, "t", t)
-        object.__setattr__(self, "s", s)
-        object.__setattr__(self, "v", v)
-        object.__setattr__(self, "a", a)
+    #: Running maxima of the clamped progress at every :data:`_CHECKPOINT`-th sample (computed on
+    #: first need): where a stretch of the tabulation starts its non-decreasing clean-up.
+    _checkpoints: FloatArray | None = field(default=None, init=False, repr=False, compare=False)
 
     @staticmethod
     def from_jerks(jerk_pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
@@ -56,21 +53,134 @@ class Profile:
     @property
     def duration(self) -> float:
         """Seconds from start to standstill (or to the hand-over to the next move)."""
-        return float(self.t[-1])
+        return float(sum(p[0] for p in self.pieces))
 
     @property
     def end_speed(self) -> float:
         """Speed at the end (m/s): 0 unless the move ends with ``=``."""
-        return float(self.v[-1])
+        count = self._count()
+        v_end = float(
+            np.maximum(evaluate_pieces(self.pieces, self.v0, _grid(self.duration, count, count - 1, count))[1], 0.0)[0]
+        )
+        return v_end if v_end > 1e-9 else 0.0  # as the tabulation's last speed (see _stretch)
 
     def at(self, t: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(s, v) at times ``t`` (clipped to [0, duration])."""
+        """(s, v) at times ``t`` (clipped to [0, duration]), interpolated in the tabulation."""
         tc = np.clip(t, 0.0, self.duration)
-        return np.interp(tc, self.t, self.s), np.interp(tc, self.t, self.v)
+        if tc.size == 0:
+            return np.zeros(tc.shape), np.zeros(tc.shape)
+        count = self._count()
+        step = _grid_step(self.duration, count)
+        lo, hi = 0, count
+        if step > 0.0:
+            # One sample of margin either side: the table's own times, not the division, decide.
+            lo = max(0, math.floor(float(tc.min()) / step) - 1)
+            hi = min(count, math.ceil(float(tc.max()) / step) + 2)
+        tt, ss, vv, _ = self._stretch(lo, hi)
+        return np.interp(tc, tt, ss), np.interp(tc, tt, vv)
+
+    def tabulation(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(t, s, v, a)`` at about PROFILE_STEP over the whole profile (computed on each call)."""
+        return self._stretch(0, self._count())
+
+    @property
+    def t(self) -> FloatArray:
+        """The tabulation's times (see :meth:`tabulation`)."""
+        return self.tabulation()[0]
+
+    @property
+    def s(self) -> FloatArray:
+        """The tabulation's progress (see :meth:`tabulation`)."""
+        return self.tabulation()[1]
+
+    @property
+    def v(self) -> FloatArray:
+        """The tabulation's speeds (see :meth:`tabulation`)."""
+        return self.tabulation()[2]
+
+    @property
+    def a(self) -> FloatArray:
+        """The tabulation's accelerations (see :meth:`tabulation`)."""
+        return self.tabulation()[3]
 
     def to_json(self) -> dict[str, object]:
         """The plan's ``profile`` object: exact, so floats are written in full."""
         return {"v0": self.v0, "length": self.length, "pieces": [list(p) for p in self.pieces]}
+
+    def _count(self) -> int:
+        return max(2, math.ceil(self.duration / PROFILE_STEP - 1e-9) + 1)
+
+    def _stretch(self, lo: int, hi: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Samples ``lo:hi`` of the tabulation, exactly as the whole table has them."""
+        duration = self.duration
+        count = self._count()
+        t = _grid(duration, count, lo, hi)
+        s, v, a = evaluate_pieces(self.pieces, self.v0, t)
+        s = np.maximum(s, 0.0)
+        if lo > 0:
+            # Progress is made non-decreasing from the start: carry the maximum before ``lo``.
+            s[0] = max(float(s[0]), self._running_max_before(lo))
+        s = np.minimum(np.maximum.accumulate(s), self.length)
+        v = np.maximum(v, 0.0)
+        if hi == count:
+            s[-1] = self.length
+            # Rounding leaves a stop a few 1e-12 m/s short of zero on long moves; a hand-over
+            # speed is never that small (it is at least a joint's cap, centimetres per second).
+            v_end = float(v[-1])
+            v[-1] = v_end if v_end > 1e-9 else 0.0
+            a[-1] = 0.0
+        return t, s, v, a
+
+    def _running_max_before(self, index: int) -> float:
+        """The largest clamped progress among the samples before ``index``."""
+        checkpoints = self._checkpoints
+        if checkpoints is None:
+            checkpoints = self._compute_checkpoints()
+            object.__setattr__(self, "_checkpoints", checkpoints)
+        block = index // _CHECKPOINT
+        best = float(checkpoints[block])
+        start = block * _CHECKPOINT
+        if start < index:
+            raw = evaluate_pieces(self.pieces, self.v0, _grid(self.duration, self._count(), start, index))[0]
+            best = max(best, float(raw.max()))
+        return best
+
+    def _compute_checkpoints(self) -> FloatArray:
+        count = self._count()
+        blocks = count // _CHECKPOINT + 1
+        out = np.zeros(blocks)
+        best = 0.0
+        for b in range(1, blocks):
+            raw = evaluate_pieces(
+                self.pieces, self.v0, _grid(self.duration, count, (b - 1) * _CHECKPOINT, b * _CHECKPOINT)
+            )[0]
+            best = max(best, float(raw.max()))
+            out[b] = best
+        return out
+
+
+#: Samples between two of a profile's stored running maxima (a stretch costs at most this many more).
+_CHECKPOINT = 4096
+
+
+def _grid_step(duration: float, count: int) -> float:
+    """The spacing ``np.linspace(0, duration, count)`` uses."""
+    return float(np.float64(duration) / (count - 1))
+
+
+def _grid(duration: float, count: int, lo: int, hi: int) -> FloatArray:
+    """``np.linspace(0.0, duration, count)[lo:hi]``, computed as linspace does, without the rest."""
+    step = _grid_step(duration, count)
+    t = np.arange(lo, hi, dtype=np.float64)
+    if step == 0.0:
+        t /= count - 1
+        t *= duration
+    else:
+        t *= step
+    t += 0.0
+    if hi == count and hi > lo:
+        t[-1] = duration
+    return t
 
 
 def with_accelerations(jerk_pieces: Sequence[tuple[float, float]]) -> tuple[ProfilePiece, ...]:
@@ -122,25 +232,6 @@ def evaluate_pieces(
     v = vk[idx] + ak[idx] * u + jt * u * u / 2.0
     a = ak[idx] + jt * u
     return s, v, a
-
-
-def _tabulate(
-    pieces: Sequence[ProfilePiece], v0: float, length: float
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Uniform samples at about PROFILE_STEP, cleaned so that s ends at ``length`` exactly."""
-    duration = float(sum(p[0] for p in pieces))
-    count = max(2, math.ceil(duration / PROFILE_STEP - 1e-9) + 1)
-    t = np.linspace(0.0, duration, count)
-    s, v, a = evaluate_pieces(pieces, v0, t)
-    s = np.minimum(np.maximum.accumulate(np.maximum(s, 0.0)), length)
-    s[-1] = length
-    v = np.maximum(v, 0.0)
-    # Rounding leaves a stop a few 1e-12 m/s short of zero on long moves; a hand-over speed is
-    # never that small (it is at least a joint's cap, centimetres per second).
-    v_end = float(v[-1])
-    v[-1] = v_end if v_end > 1e-9 else 0.0
-    a[-1] = 0.0
-    return t, s, v, a
 
 
 @dataclass(frozen=True, slots=True)

@@ -92,13 +92,16 @@ def _curvature_joints(rp: RobotPlan) -> list[_Joint]:
             if dk > 1e-9:
                 joints.append(_Joint(ps.t_start, prev_end_speed * dk * per_m, j))
         s_at = 0.0
+        table = None  # the profile's tabulation, computed once for all of its joints (it is not kept)
         for a, b in itertools.pairwise(pieces):
             s_at += a.length
             dk = abs(b.k_start - a.k_end)
             if dk <= 1e-9 or a.gear != b.gear:
                 continue
-            t_local = float(np.interp(s_at, prof.s, prof.t))
-            v = float(np.interp(t_local, prof.t, prof.v))
+            table = table or prof.tabulation()
+            t_tab, s_tab, v_tab, _ = table
+            t_local = float(np.interp(s_at, s_tab, t_tab))
+            v = float(np.interp(t_local, t_tab, v_tab))
             if v > 0.0:
                 joints.append(_Joint(ps.t_start + t_local, v * dk * per_m, j))
         prev_k = pieces[-1].k_end

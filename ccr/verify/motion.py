@@ -59,7 +59,7 @@ class RobotMotion:
             else:
                 start = path.start
                 end = path.end_pose()
-                length = float(ps.motion.profile.s[-1])
+                length = ps.motion.profile.length  # where its tabulation ends, exactly
                 self._seg_k[j] = max((max(abs(p.k_start), abs(p.k_end)) for p in path.pieces), default=0.0)
             # A pose jump between segments (never expected) still counts as motion, so the
             # bound stays sound whatever lowering produced.
