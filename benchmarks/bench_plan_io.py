@@ -33,6 +33,7 @@ fit cache (the folder's ``.ccr-cache``).  Reports and plans of both trees are co
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -124,7 +125,10 @@ code = main(sys.argv[2:])
 me = resource.getrusage(resource.RUSAGE_SELF)
 worker = resource.getrusage(resource.RUSAGE_CHILDREN)
 cpu = me.ru_utime + me.ru_stime + worker.ru_utime + worker.ru_stime
-print(json.dumps({"code": code, "parent_mb": me.ru_maxrss / 1024, "worker_mb": worker.ru_maxrss / 1024, "cpu": cpu}))
+# This process's own high-water mark: ru_maxrss of RUSAGE_SELF would carry the benchmark's over
+# the exec that started this interpreter.
+hwm = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+print(json.dumps({"code": code, "parent_mb": hwm / 1024, "worker_mb": worker.ru_maxrss / 1024, "cpu": cpu}))
 """
 
 
@@ -167,7 +171,8 @@ def measure_memory(trees: dict[str, Path], shows: list[str], work: Path) -> None
         results = []
         for name, tree in trees.items():
             c = run_child(tree, _COMMAND, str(tree), "compile", str(script), "--out", str(out), "-q", "--jobs", "1")
-            plan = (out / "plan.json").read_bytes()
+            size_mb = (out / "plan.json").stat().st_size / 1e6
+            plan = hashlib.sha256((out / "plan.json").read_bytes()).hexdigest()  # not kept: see _COMMAND
             report = out / f"report_{name.replace(' ', '_')}.json"
             v = run_child(
                 tree,
@@ -181,9 +186,9 @@ def measure_memory(trees: dict[str, Path], shows: list[str], work: Path) -> None
                 "--report",
                 str(report),
             )
-            results.append((plan, report.read_bytes()))
+            results.append((plan, hashlib.sha256(report.read_bytes()).hexdigest()))
             print(
-                f"{spec:>14} {len(plan) / 1e6:>8.1f} {name:>10} {c['parent_mb']:>10.0f} {c['worker_mb']:>10.0f} "
+                f"{spec:>14} {size_mb:>8.1f} {name:>10} {c['parent_mb']:>10.0f} {c['worker_mb']:>10.0f} "
                 f"{c['cpu']:>7.1f} {v['parent_mb']:>10.0f} {v['worker_mb']:>10.0f} {v['cpu']:>7.1f}"
                 + ("" if c["code"] == 0 and v["code"] in (0, 1) else f"  exit {c['code']}/{v['code']}")
             )

@@ -38,6 +38,10 @@ class Profile:
     #: Running maxima of the clamped progress at every :data:`_CHECKPOINT`-th sample (computed on
     #: first need): where a stretch of the tabulation starts its non-decreasing clean-up.
     _checkpoints: FloatArray | None = field(default=None, init=False, repr=False, compare=False)
+    _duration: float = field(default=0.0, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_duration", float(sum(p[0] for p in self.pieces)))
 
     @staticmethod
     def from_jerks(jerk_pieces: Sequence[tuple[float, float]], v0: float, length: float) -> Profile:
@@ -53,7 +57,7 @@ class Profile:
     @property
     def duration(self) -> float:
         """Seconds from start to standstill (or to the hand-over to the next move)."""
-        return float(sum(p[0] for p in self.pieces))
+        return self._duration
 
     @property
     def end_speed(self) -> float:
