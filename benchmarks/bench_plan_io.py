@@ -22,12 +22,14 @@ The plan files of both trees are compared byte for byte.
 
 ``--memory`` measures the commands instead: ``ccr compile SHOW --out DIR -q --jobs 1`` and then
 ``ccr verify DIR/plan.json -q --jobs 1``, each run by ``ccr.cli.main`` in a fresh child, which
-reports its own peak (the ``ccr`` process, ``ru_maxrss`` of ``RUSAGE_SELF``), its worker's
+reports its own peak (the ``ccr`` process, ``VmHWM``), its worker's
 (``RUSAGE_CHILDREN``) and the CPU seconds of both.  Shows are ``sparse:RxN``
 (``generate_show(R, N, 1)``) or ``short:RxN`` (:func:`short_show`: R robots x N short moves, for
-sizes whose sparse show would last past the four-hour limit; ``short:8x12500`` is the issue's
-100k-instruction script).  Each show is compiled once first, so both trees' compiles read a warm
-fit cache (the folder's ``.ccr-cache``).  Reports and plans of both trees are compared byte for byte.
+sizes whose sparse show would last past the four-hour limit; ``short:8x12000`` is the issue's
+100k-instruction script: 96,000 moves and 600 barriers, as the script limit counts 100,000
+records).  Each tree compiles each show once before the measured compile, so both read a warm fit
+and profile cache (the folder's ``.ccr-cache``, keyed by each tree's own sources).  Reports and
+plans of both trees are compared byte for byte.
 """
 
 from __future__ import annotations
@@ -166,10 +168,10 @@ def measure_memory(trees: dict[str, Path], shows: list[str], work: Path) -> None
         script = work / f"{spec.replace(':', '_')}.py"
         script.write_text(show_text(spec), encoding="utf-8")
         out = work / f"out_{spec.replace(':', '_')}"
-        first = next(iter(trees.values()))
-        run_child(first, _COMMAND, str(first), "compile", str(script), "--out", str(out), "-q", "--jobs", "1")
         results = []
         for name, tree in trees.items():
+            # Warm-up: the fit and profile caches are keyed by each tree's own sources.
+            run_child(tree, _COMMAND, str(tree), "compile", str(script), "--out", str(out), "-q", "--jobs", "1")
             c = run_child(tree, _COMMAND, str(tree), "compile", str(script), "--out", str(out), "-q", "--jobs", "1")
             size_mb = (out / "plan.json").stat().st_size / 1e6
             plan = hashlib.sha256((out / "plan.json").read_bytes()).hexdigest()  # not kept: see _COMMAND
