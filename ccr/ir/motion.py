@@ -79,6 +79,8 @@ class Profile:
         if step > 0.0:
             # One sample of margin either side: the table's own times, not the division, decide.
             lo = max(0, math.floor(float(tc.min()) / step) - 1)
+            # Near the start, a few more samples cost less than finding the running maximum.
+            lo = 0 if lo < _NEAR_START else lo
             hi = min(count, math.ceil(float(tc.max()) / step) + 2)
         tt, ss, vv, _ = self._stretch(lo, hi)
         return np.interp(tc, tt, ss), np.interp(tc, tt, vv)
@@ -165,6 +167,10 @@ class Profile:
 
 #: Samples between two of a profile's stored running maxima (a stretch costs at most this many more).
 _CHECKPOINT = 4096
+
+
+#: A stretch that would start before this sample starts at the first (see :meth:`Profile.at`).
+_NEAR_START = 256
 
 
 def _grid_step(duration: float, count: int) -> float:
