@@ -46,13 +46,14 @@ question costs one simulation of ``x``'s ancestors per partial path the search e
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["PrecedenceGraph", "gap_bounds", "max_gap"]
+__all__ = ["PrecedenceGraph", "gap_bounds", "max_gap", "max_gap_timing", "node_times"]
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -173,61 +174,97 @@ def max_gap(g: PrecedenceGraph, x: int, y: int) -> float:
     ``E(w)`` of a path to ``w`` plus the longest ``hi`` path from ``w`` to ``y`` outside the
     ancestors (one backward pass).  Only the ``E(w)`` need a search, each once, best bound first.
     """
+    return max_gap_timing(g, x, y)[0]
+
+
+def max_gap_timing(g: PrecedenceGraph, x: int, y: int) -> tuple[float, dict[tuple[int, int], float]]:
+    """:func:`max_gap` and a timing that attains it: the edges of the best path, each at its
+    ``hi`` (every other edge at its ``lo``; module docstring, 1).  Same search, same value."""
     if x == y:
-        return 0.0
+        return 0.0, {}
     inside = g.anc[x].copy()
     inside[x] = True
     if inside[y]:
         found = _best_path_value(g, x, y, -np.inf)
         assert found is not None
-        return found
-    # Longest hi paths back from y through nodes outside x's ancestors, and into the frontier.
-    order = g.order
-    tail: dict[int, float] = {y: 0.0}
-    front: dict[int, float] = {}
-    for v in reversed(order):
-        if v not in tail:
-            continue
-        for p, _, hi in g.preds[v]:
-            into = front if inside[p] else tail
-            cand = tail[v] + hi
-            if cand > into.get(p, -np.inf):
-                into[p] = cand
+        return found[0], _raised(g, found[1])
+    front, front_succ, succ = _tails(g, inside, y)
     bound = g.bounds[x]
     tol = _TOL * (1.0 + abs(float(bound[y])))
     best = -np.inf
+    best_path: tuple[int, _Suffix] | None = None
     for w in sorted(front, key=lambda w: -(bound[w] + front[w])):
         if bound[w] + front[w] <= best + tol:
             break
         e = _best_path_value(g, x, w, best - front[w])
-        if e is not None:
-            best = max(best, e + front[w])
-    return float(best)
+        if e is not None and e[0] + front[w] > best:
+            best = e[0] + front[w]
+            best_path = (w, e[1])
+    if best_path is None:
+        return float(best), {}
+    w, head = best_path
+    raised = _raised(g, head)
+    raised.update(_raised(g, _tail_path(w, front_succ[w], succ, y)))
+    return float(best), raised
 
 
-def _best_path_value(g: PrecedenceGraph, x: int, w: int, floor: float) -> float | None:
+def _tails(
+    g: PrecedenceGraph, inside: BoolArray, y: int
+) -> tuple[dict[int, float], dict[int, int], dict[int, int]]:
+    """Longest hi paths back from ``y`` through nodes outside ``inside`` (``x``'s ancestors and
+    ``x``), and into the frontier: the frontier's values, and each node's next node on its
+    longest path to ``y`` (from the frontier, and outside)."""
+    tail: dict[int, float] = {y: 0.0}
+    front: dict[int, float] = {}
+    succ: dict[int, int] = {}
+    front_succ: dict[int, int] = {}
+    for v in reversed(g.order):
+        if v not in tail:
+            continue
+        for p, _, hi in g.preds[v]:
+            into, nxt = (front, front_succ) if inside[p] else (tail, succ)
+            cand = tail[v] + hi
+            if cand > into.get(p, -np.inf):
+                into[p] = cand
+                nxt[p] = v
+    return front, front_succ, succ
+
+
+def _tail_path(w: int, first: int, succ: dict[int, int], y: int) -> _Suffix:
+    """The path ``w -> first -> succ[first] -> ... -> y`` as a suffix."""
+    nodes = [w, first]
+    while nodes[-1] != y:
+        nodes.append(succ[nodes[-1]])
+    suffix: _Suffix = None
+    for p, q in reversed(list(itertools.pairwise(nodes))):
+        suffix = (p, q, suffix)
+    return suffix
+
+
+def _best_path_value(g: PrecedenceGraph, x: int, w: int, floor: float) -> tuple[float, _Suffix] | None:
     """``max over paths P from the origin to w of hi(P) - t_x(d^P)`` for an ancestor ``w`` of
-    ``x`` (or ``x``), if it exceeds ``floor`` (else ``None``): branch and bound backwards from
-    ``w``.  A partial path ``S`` from ``v`` is worth at most ``hi(S) + U(x, v)`` and at most
+    ``x`` (or ``x``), if it exceeds ``floor`` (else ``None``), with that path's edges: branch and
+    bound backwards from ``w``.  A partial path ``S`` from ``v`` is worth at most ``hi(S) + U(x, v)`` and at most
     ``hi(S) + L(v) - t_x(d^S)`` (``L(v)``: the longest ``hi`` path to ``v``; completing ``S``
     only raises ``t_x``)."""
     if w == x:  # the longest hi path to x makes x exactly that late
-        return 0.0 if floor < 0.0 else None
+        return (0.0, _path_along_bounds(g, g.bounds[0], x)[1]) if floor < 0.0 else None
     bound = g.bounds[x]
     longest = g.bounds[0]
     ub = float(bound[w])
     tol = _TOL * (1.0 + abs(ub))
     best = floor
-    found = False
+    found: _Suffix | None = None
+    have = False
     # The path the bounds point to first: where they are tight (nearly always) it is the answer,
     # and otherwise its value starts the search.
     hi_sum, suffix = _path_along_bounds(g, bound, w)
     g.evaluated += 1
     greedy = hi_sum - g.simulate(_raised(g, suffix), x)
     if greedy > floor:
-        best, found = greedy, True
+        best, found, have = greedy, suffix, True
         if best >= ub - tol:
-            return float(best)
+            return float(best), found
     stack: list[tuple[int, float, _Suffix]] = [(w, 0.0, None)]
     while stack:
         v, hi_sum, suffix = stack.pop()
@@ -238,14 +275,14 @@ def _best_path_value(g: PrecedenceGraph, x: int, w: int, floor: float) -> float 
         if value_ub <= best + tol:
             continue
         if v == 0:  # a complete path: the bound is its value
-            best, found = value_ub, True
+            best, found, have = value_ub, suffix, True
             if best >= ub - tol:
                 break
             continue
         children = sorted(g.preds[v], key=lambda e: hi_sum + e[2] + bound[e[0]])
         for p, _, hi in children:
             stack.append((p, hi_sum + hi, (p, v, suffix)))
-    return float(best) if found else None
+    return (float(best), found) if have else None
 
 
 def _path_along_bounds(g: PrecedenceGraph, bound: FloatArray, w: int) -> tuple[float, _Suffix]:
@@ -279,3 +316,18 @@ def check_graph(preds: Sequence[Sequence[Edge]]) -> PrecedenceGraph:
             seen[e[0]] = e
         out.append(list(seen.values()))
     return PrecedenceGraph(out)
+
+
+def node_times(g: PrecedenceGraph, durations: dict[tuple[int, int], float], targets: Sequence[int]) -> dict[int, float]:
+    """The times of ``targets`` (and of their ancestors) when edge ``(p, v)`` lasts
+    ``durations.get((p, v))``, else its ``lo``: one max-plus pass over their ancestors."""
+    need = np.zeros(g.n, dtype=np.bool_)
+    for x in targets:
+        need |= g.anc[x]
+        need[x] = True
+    t: dict[int, float] = {0: 0.0}
+    for v in g.order:
+        if v == 0 or not need[v]:
+            continue
+        t[v] = max(t[p] + durations.get((p, v), lo) for p, lo, _ in g.preds[v])
+    return t

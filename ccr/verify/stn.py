@@ -40,11 +40,13 @@ the search above: a sound "no", or a real timing as the witness.
 from __future__ import annotations
 
 import copy
+import enum
 import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Final, Literal
 
 import networkx as nx
 import numpy as np
@@ -52,7 +54,7 @@ import numpy.typing as npt
 
 from ccr.defaults import DEFAULT_DRIFT
 from ccr.verify.dbm import DBM, EPS, INF
-from ccr.verify.precedence import PrecedenceGraph, check_graph, max_gap
+from ccr.verify.precedence import PrecedenceGraph, check_graph, max_gap, max_gap_timing, node_times
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -67,6 +69,13 @@ __all__ = [
 #: Grid and bisection steps of :meth:`TimingNetwork._overlap_when_shifted`.
 _SHIFTS = 32
 _BISECTIONS = 10
+
+#: :meth:`TimingNetwork._overlap_from_gaps` decides only when the answer clears its conditions by
+#: this much (s); closer calls go to the search, whose tolerances (1e-7 s per release, 1e-6 s at
+#: a strict bound) are below it, so both decide every question they both decide alike.
+_GAP_MARGIN = 1e-5
+#: Interpolation steps of the witness between the two extreme timings of a stretch pair.
+_WITNESS_STEPS = 60
 
 #: An event: a robot and a boundary index in its chain (0 = show start, k = after its k-th step).
 Event = tuple[str, int]
@@ -196,6 +205,29 @@ class _Nodes:
         return self.node.get((r, p))
 
 
+@dataclass
+class _GapPair:
+    """What the precedence graph says about ``t_y - t_x`` for two of its nodes: its range
+    ``[low, high]`` (exact, :func:`~ccr.verify.precedence.max_gap`), the raised edges of a timing
+    at either end, and the timings between them already simulated: ``(mix, gap, t_x, t_y)``
+    with the durations ``mix`` of the way from the ``low`` timing to the ``high`` one."""
+
+    low: float
+    high: float
+    to_low: dict[tuple[int, int], float]
+    to_high: dict[tuple[int, int], float]
+    bands: dict[tuple[int, int], tuple[float, float]]
+    samples: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+
+class _Verdict(enum.Enum):
+    UNDECIDED = "undecided"
+
+
+#: :meth:`TimingNetwork._overlap_from_gaps` does not decide the question.
+_UNDECIDED: Final = _Verdict.UNDECIDED
+
+
 class _PerRobot(dict[str, FloatArray]):
     """A robot's array computed on first access (``make(robot)``), then kept."""
 
@@ -295,6 +327,7 @@ class TimingNetwork:
         self._shift_cache: dict[str, list[Schedule]] = {}
         # A new dict, not cleared: a network from with_drift shares its parent's __dict__ values.
         self._gap_graphs: dict[int, tuple[PrecedenceGraph, _Nodes]] = {}
+        self._gap_pairs: dict[tuple[int, int, int], _GapPair] = {}
 
     # --- derived networks ---------------------------------------------------------------------
 
@@ -489,11 +522,9 @@ class TimingNetwork:
         if q2 is not None:
             events.append((b, q2))
         if prefilter:
-            if self._ruled_out(events, (a, p1), (a, p2), (b, q1), (b, q2)):
-                return None
-            seen = self._overlap_when_shifted(events, span_a, span_b)
-            if seen is not None:
-                return seen
+            cheap = self._prefiltered(events, a, span_a, b, span_b)
+            if cheap is not _UNDECIDED:
+                return cheap
         fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
         if fast is None or isinstance(fast, Witness):
             return fast
@@ -515,6 +546,20 @@ class TimingNetwork:
         # will do for the witness, so report them from its nominal release.
         base = 0.0 if red.origin_barrier is None else self.nominal.release[red.origin_barrier]
         return Witness({ev: base + float(sol[red.node[ev]]) for ev in events}, splits)
+
+    def _prefiltered(
+        self, events: Sequence[PosEvent], a: str, span_a: PosSpan, b: str, span_b: PosSpan
+    ) -> Witness | Literal[_Verdict.UNDECIDED] | None:
+        """The cheap answers before the search, each exact where it answers: a sound "no" from
+        the gap bounds, the decision from two longest gaps, a timing that shifts one robot."""
+        (p1, p2), (q1, q2) = span_a, span_b
+        if self._ruled_out(events, (a, p1), (a, p2), (b, q1), (b, q2)):
+            return None
+        decided = self._overlap_from_gaps(a, span_a, b, span_b)
+        if decided is not _UNDECIDED:
+            return decided
+        seen = self._overlap_when_shifted(events, span_a, span_b)
+        return _UNDECIDED if seen is None else seen
 
     def _shifted(self, a: str, f: float) -> Schedule:
         """The admissible timing with ``a``'s steps at fraction ``f`` of their band and every
@@ -676,6 +721,139 @@ class TimingNetwork:
             times[(b, q2)] = base + y + qh
         return Witness(times, 0)
 
+    def _overlap_from_gaps(
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan
+    ) -> Witness | Literal[_Verdict.UNDECIDED] | None:
+        """The exact answer from two longest gaps of the stretch's precedence graph, when each
+        interval lies inside one stretch of its chain and neither robot's stretch feeds the
+        other's start; :data:`_UNDECIDED` otherwise or on a close call.
+
+        Let ``x`` and ``y`` be the graph nodes that start the stretches holding ``p1`` and
+        ``q1`` (a release or the origin), ``s_x`` and ``s_y`` the durations from them to ``p1``
+        and ``q1``, ``L_a`` and ``L_b`` those of the two intervals.  When ``y`` does not descend
+        from the end of ``x``'s stretch (nor ``x`` from the end of ``y``'s), the four are free
+        in their bands and feed neither ``t_x`` nor ``t_y``, and the intervals overlap iff
+        ``-L_b < (t_y + s_y) - (t_x + s_x) < L_a`` (and ``L_a, L_b > 0``).  ``t_y - t_x`` takes
+        every value of ``[-max_gap(y, x), max_gap(x, y)]`` (a continuous function on the box of
+        durations), so the question is whether ``(A, B) = (-L_b - s_y^hi + s_x^lo,
+        L_a - s_y^lo + s_x^hi)`` meets that range.  A "yes" comes with a real timing: on the
+        straight line between the two extreme timings ``t_y - t_x`` passes continuously through
+        ``(A, B)``, where a bisection finds it.
+        """
+        (p1, p2), (q1, q2) = span_a, span_b
+        if a == b or p2 is None or q2 is None:
+            return _UNDECIDED
+        start, origin = self._origin([(a, p1), (b, q1), (a, p2), (b, q2)])
+        g, nodes = self._epoch_graph(origin, start)
+        sa, sb = self._stretch(nodes, a, p1, p2), self._stretch(nodes, b, q1, q2)
+        if sa is None or sb is None:
+            return _UNDECIDED
+        (xa, xb, lx, hx), (ya, yb, ly, hy) = sa, sb
+        anc = g.anc
+        if xb == ya or anc[ya, xb] or yb == xa or anc[xa, yb]:
+            return _UNDECIDED  # one interval's start waits for the other's robot
+        len_a = _interp(self._phi[a], p2) - _interp(self._phi[a], p1)
+        len_b = _interp(self._phi[b], q2) - _interp(self._phi[b], q1)
+        if len_a <= _GAP_MARGIN or len_b <= _GAP_MARGIN:
+            return _UNDECIDED
+        pair = self._gap_pair(origin, g, xa, ya)
+        lo_gap, hi_gap = -len_b - hy + lx, len_a - ly + hx
+        if pair.high <= lo_gap - _GAP_MARGIN or pair.low >= hi_gap + _GAP_MARGIN:
+            return None
+        if pair.high < lo_gap + _GAP_MARGIN or pair.low > hi_gap - _GAP_MARGIN:
+            return _UNDECIDED
+        found = self._gap_between(g, pair, xa, ya, lo_gap + _GAP_MARGIN, hi_gap - _GAP_MARGIN)
+        if found is None:
+            return _UNDECIDED
+        gap, tx, ty = found
+        # Split the rest of the difference between s_x and s_y inside their bands: any
+        # d = gap + s_y - s_x in (-L_b, L_a) is a meeting, take the middle of what is reachable.
+        d_lo, d_hi = max(gap + ly - hx, -len_b), min(gap + hy - lx, len_a)
+        shift = (d_lo + d_hi) / 2.0 - gap
+        s_x = min(max(lx, ly - shift), hx)
+        s_y = s_x + shift
+        base = 0.0 if origin is None else self.nominal.release[origin]
+        u1, v1 = base + tx + s_x, base + ty + s_y
+        u2, v2 = u1 + len_a, v1 + len_b
+        if not (u1 < v2 - EPS and v1 < u2 - EPS and ly - EPS <= s_y <= hy + EPS):
+            return _UNDECIDED
+        return Witness({(a, p1): u1, (b, q1): v1, (a, p2): u2, (b, q2): v2}, 0)
+
+    def _stretch(self, nodes: _Nodes, r: str, p: float, end: float) -> tuple[int, int, float, float] | None:
+        """The graph nodes that start and end the stretch of ``r``'s chain holding ``[p, end]``
+        (none if a barrier stand lies inside) and the band ``(lo, hi)`` from its start to ``p``."""
+        steps = self._bar_steps[r]
+        k = int(np.searchsorted(steps, p - 1.0, side="right"))  # first stand (s, s + 1) after p - 1
+        if k < len(steps) and steps[k] < end:
+            return None
+        before = max(float(nodes.start[r]), float(steps[k - 1] + 1) if k > 0 else 0.0)
+        after = float(steps[k]) if k < len(steps) else float(len(self.chains[r]))
+        if not before <= p <= end <= after:
+            return None
+        na, nb = nodes.find(r, before), nodes.find(r, after)
+        if na is None or nb is None:
+            return None
+        plo, phi = self._plo[r], self._phi[r]
+        return na, nb, _interp(plo, p) - _interp(plo, before), _interp(phi, p) - _interp(phi, before)
+
+    def _gap_pair(self, origin: int | None, g: PrecedenceGraph, x: int, y: int) -> _GapPair:
+        """The range of ``t_y - t_x`` on ``g`` with its extreme timings (kept per drift)."""
+        key = (-1 if origin is None else origin, x, y)
+        if key not in self._gap_pairs:
+            high, to_high = max_gap_timing(g, x, y)
+            neg_low, to_low = max_gap_timing(g, y, x)
+            bands = {(p, v): (lo, hi) for v in range(g.n) for p, lo, hi in g.preds[v]
+                     if (p, v) in to_high or (p, v) in to_low}
+            self._gap_pairs[key] = _GapPair(-neg_low, high, to_low, to_high, bands)
+        return self._gap_pairs[key]
+
+    def _gap_between(
+        self, g: PrecedenceGraph, pair: _GapPair, x: int, y: int, lo: float, hi: float
+    ) -> tuple[float, float, float] | None:
+        """A timing with ``lo <= t_y - t_x <= hi``: ``(t_y - t_x, t_x, t_y)``, from the timings
+        between the two extremes (simulated ones first, then a bisection between two that fall
+        either side)."""
+
+        def at(mix: float) -> tuple[float, float, float, float]:
+            # An edge raised in both extremes stays at its hi; one raised in one moves with mix.
+            weight = {e: (mix if e in pair.to_high else 0.0) + (1.0 - mix if e in pair.to_low else 0.0)
+                      for e in pair.bands}
+            durations = {
+                e: lo_e + (hi_e - lo_e) * weight[e]
+                for e, (lo_e, hi_e) in pair.bands.items()
+            }
+            t = node_times(g, durations, (x, y))
+            sample = (mix, t[y] - t[x], t[x], t[y])
+            pair.samples.append(sample)
+            pair.samples.sort()
+            return sample
+
+        if not pair.samples:
+            at(0.0)
+            at(1.0)
+            tol = 1e-9 * (1.0 + abs(pair.low) + abs(pair.high))
+            if abs(pair.samples[0][1] - pair.low) > tol or abs(pair.samples[-1][1] - pair.high) > tol:
+                pair.samples.clear()  # the extremes are not what the search claimed: decide nothing
+                return None
+        samples = pair.samples
+        for _, gap, tx, ty in samples:
+            if lo <= gap <= hi:
+                return gap, tx, ty
+        below = [gap < lo for _, gap, _, _ in samples]
+        k = next((i for i in range(len(samples) - 1) if below[i] != below[i + 1]), None)
+        if k is None:
+            return None
+        m_lo, m_hi, low_side = samples[k][0], samples[k + 1][0], below[k]
+        for _ in range(_WITNESS_STEPS):
+            _, gap, tx, ty = at((m_lo + m_hi) / 2.0)
+            if lo <= gap <= hi:
+                return gap, tx, ty
+            if (gap < lo) == low_side:
+                m_lo = (m_lo + m_hi) / 2.0
+            else:
+                m_hi = (m_lo + m_hi) / 2.0
+        return None
+
     def max_difference(self, x: Event, y: Event) -> float:
         """The largest ``t(y) - t(x)`` over all admissible timings (exact, see
         :mod:`ccr.verify.precedence`)."""
@@ -725,6 +903,7 @@ class TimingNetwork:
 
 
 # --- search ------------------------------------------------------------------------------------
+
 
 
 def _solution(dbm: DBM) -> FloatArray:
