@@ -9,6 +9,13 @@ distance graph (``tests/verify/test_precedence.reference_max_difference``) where
 reasonable time, their ratio, whether the two agree, and the bound table's share.
 
     python benchmarks/bench_barriers.py [--old-up-to N] [--quick]
+
+``--verify`` times instead the whole ``verify(plan)`` of the same shows, and the drift analysis
+alone (``analyze_timing``), against the timing analysis of the revision before the overlap
+questions used the precedence graph (``reference_code.reference_timing``), in the same process,
+and checks that the two reports are identical (every diagnostic's repr, the summary, its data):
+
+    python benchmarks/bench_barriers.py --verify [--ref-up-to N] [--sizes 14,50,100]
 """
 
 from __future__ import annotations
@@ -25,7 +32,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_timing import show_source
 
+import ccr.verify.timing as timing_package
 from ccr.compile import compile_source
+from ccr.schedule import Plan
+from ccr.verify import Report, verify
 from ccr.verify.stn import TimingNetwork
 from ccr.verify.timing.network import build_network
 from tests.verify.test_precedence import reference_max_difference
@@ -63,12 +73,60 @@ def _waits_old(net: TimingNetwork) -> dict[tuple[int, str], float]:
     return out
 
 
+def _report_key(r: Report) -> tuple[str, str, str]:
+    return repr(r.diagnostics), r.summary, repr(r.summary_data)
+
+
+def _timed_verify(plan: Plan, analyze: object) -> tuple[Report, float]:
+    """``verify(plan)`` with ``analyze`` as its timing analysis, and its CPU seconds."""
+    saved = timing_package.analyze_timing
+    timing_package.analyze_timing = analyze  # type: ignore[assignment]
+    try:
+        t0 = time.process_time()
+        report = verify(plan)
+        return report, time.process_time() - t0
+    finally:
+        timing_package.analyze_timing = saved
+
+
+def verify_table(sizes: tuple[int, ...], ref_up_to: int) -> None:
+    """Full verify and drift analysis, current against the reference revision."""
+    from reference_code import BEFORE_PAIRWISE_OVERLAPS, reference_timing
+
+    reference = reference_timing()
+    current = timing_package.analyze_timing
+    print(f"reference: {BEFORE_PAIRWISE_OVERLAPS}; CPU seconds (process time)")
+    print("barriers  verify_s  drift_s  ref_verify_s  ref_drift_s  ref/new  same")
+    for n in sizes:
+        plan = compile_source(pairwise_source(8, 200, n), f"pairwise_{n}.py").plan
+        assert plan is not None
+        new_report, new_s = _timed_verify(plan, current)
+        t0 = time.process_time()
+        current(plan)
+        drift_s = time.process_time() - t0
+        ref_v, ref_d, ratio, same = "-", "-", "-", "-"
+        if n <= ref_up_to:
+            ref_report, ref_s = _timed_verify(plan, reference)
+            t0 = time.process_time()
+            reference(plan)
+            ref_drift = time.process_time() - t0
+            ref_v, ref_d, ratio = f"{ref_s:.1f}", f"{ref_drift:.1f}", f"{ref_s / new_s:.1f}"
+            same = str(_report_key(ref_report) == _report_key(new_report))
+        print(f"{n:8d} {new_s:9.1f} {drift_s:8.1f} {ref_v:>13} {ref_d:>12} {ratio:>8} {same:>5}", flush=True)
+
+
 def main() -> None:
     """Print the table."""
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--old-up-to", type=int, default=18, help="run the old search up to this many barriers")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--verify", action="store_true", help="time the whole verify against the reference revision")
+    ap.add_argument("--ref-up-to", type=int, default=100, help="run the reference up to this many barriers")
+    ap.add_argument("--sizes", default="14,50,100", help="barrier counts of --verify")
     args = ap.parse_args()
+    if args.verify:
+        verify_table(tuple(int(x) for x in args.sizes.split(",")), args.ref_up_to)
+        return
     sizes = (14, 25) if args.quick else (14, 18, 21, 25, 50, 100)
     print("barriers  questions  new_s  bounds_s  searched  old_s  old/new  agree")
     for n in sizes:

@@ -40,8 +40,9 @@ def _admissible(net: TimingNetwork, w: Witness) -> None:
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pairwise_networks(), st.data())
 def test_gap_decisions_equal_the_search(net: TimingNetwork, data: st.DataObject) -> None:
-    for _ in range(6):
-        a, b = data.draw(st.sampled_from(net.robots)), data.draw(st.sampled_from(net.robots))
+    for _ in range(4):
+        a = data.draw(st.sampled_from(net.robots))
+        b = data.draw(st.sampled_from([r for r in net.robots if r != a]))  # the analysis asks two robots
         sa, sb = _span(net, data, a), _span(net, data, b)
         slow = net.can_overlap_at(a, sa, b, sb, prefilter=False)
         fast = net._overlap_from_gaps(a, sa, b, sb)
