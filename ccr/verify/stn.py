@@ -34,7 +34,10 @@ is not searched that way: it comes from the precedence graph of the stretch betw
 barriers (:mod:`ccr.verify.precedence`: a bound table for every pair of events, by dynamic
 programming, and a branch and bound over paths), built once per stretch and drift.  The same
 bounds, and timings that shift one robot against the others, settle most overlap questions before
-the search above: a sound "no", or a real timing as the witness.
+the search above: a sound "no", or a real timing as the witness.  Between the two, an overlap of
+two intervals that each lie inside one stretch of their chain, neither waiting for the other's
+robot, is decided exactly from two longest gaps of that graph
+(:meth:`TimingNetwork._overlap_from_gaps`): no search, whatever the number of pairwise barriers.
 """
 
 from __future__ import annotations
