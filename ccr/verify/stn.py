@@ -223,6 +223,17 @@ class _GapPair:
     samples: list[tuple[float, float, float, float]] = field(default_factory=list)
 
 
+def _events(a: str, span_a: PosSpan, b: str, span_b: PosSpan) -> list[PosEvent]:
+    """The events of an overlap question: both starts, then the ends that exist."""
+    (p1, p2), (q1, q2) = span_a, span_b
+    events: list[PosEvent] = [(a, p1), (b, q1)]
+    if p2 is not None:
+        events.append((a, p2))
+    if q2 is not None:
+        events.append((b, q2))
+    return events
+
+
 class _Verdict(enum.Enum):
     UNDECIDED = "undecided"
 
@@ -518,16 +529,23 @@ class TimingNetwork:
         whole step, takes between ``(1 - e)`` and ``(1 + e)`` of its planned time; at integral
         positions it is :meth:`can_overlap`.  The witness's keys are the queried positions.
         """
-        (p1, p2), (q1, q2) = span_a, span_b
-        events: list[PosEvent] = [(a, p1), (b, q1)]
-        if p2 is not None:
-            events.append((a, p2))
-        if q2 is not None:
-            events.append((b, q2))
+        events = _events(a, span_a, b, span_b)
         if prefilter:
             cheap = self._prefiltered(events, a, span_a, b, span_b)
-            if cheap is not _UNDECIDED:
-                return cheap
+        else:
+            # A network of the drift bisection: the gap decision's bound table costs far less
+            # than one search (its whole-show simulations are what the flag avoids).
+            cheap = self._overlap_from_gaps(a, span_a, b, span_b)
+        if cheap is not _UNDECIDED:
+            return cheap
+        return self._overlap_by_search(a, span_a, b, span_b)
+
+    def _overlap_by_search(self, a: str, span_a: PosSpan, b: str, span_b: PosSpan) -> Witness | None:
+        """The exact answer without the shortcuts in front of it: the closed form when no barrier
+        lies between, else the depth-first search on the distance graph (the reference the
+        shortcuts are tested against)."""
+        (p1, p2), (q1, q2) = span_a, span_b
+        events = _events(a, span_a, b, span_b)
         fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
         if fast is None or isinstance(fast, Witness):
             return fast

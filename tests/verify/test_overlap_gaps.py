@@ -1,6 +1,6 @@
 """Overlap questions decided from two longest gaps of the precedence graph
-(``TimingNetwork._overlap_from_gaps``), against the distance-graph search (the slow path,
-``can_overlap_at(..., prefilter=False)``), which stays the oracle."""
+(``TimingNetwork._overlap_from_gaps``), against the distance-graph search
+(``TimingNetwork._overlap_by_search``, what answered every question before), the oracle."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def test_gap_decisions_equal_the_search(net: TimingNetwork, data: st.DataObject)
         a = data.draw(st.sampled_from(net.robots))
         b = data.draw(st.sampled_from([r for r in net.robots if r != a]))  # the analysis asks two robots
         sa, sb = _span(net, data, a), _span(net, data, b)
-        slow = net.can_overlap_at(a, sa, b, sb, prefilter=False)
+        slow = net._overlap_by_search(a, sa, b, sb)
         fast = net._overlap_from_gaps(a, sa, b, sb)
         if fast is not _UNDECIDED:
             assert (fast is None) == (slow is None), (a, sa, b, sb, fast, slow)
@@ -55,8 +55,9 @@ def test_gap_decisions_equal_the_search(net: TimingNetwork, data: st.DataObject)
             t = fast.times
             assert t[(a, p1)] < t[(b, q2)] and t[(b, q1)] < t[(a, p2)]
             assert t[(a, p1)] < t[(a, p2)] and t[(b, q1)] < t[(b, q2)]
-        # The whole prefiltered question (the gaps first) answers as the search does.
+        # The whole question, with and without the prefilter, answers as the search does.
         assert (net.can_overlap_at(a, sa, b, sb) is None) == (slow is None)
+        assert (net.can_overlap_at(a, sa, b, sb, prefilter=False) is None) == (slow is None)
 
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
