@@ -223,6 +223,14 @@ class _GapPair:
     samples: list[tuple[float, float, float, float]] = field(default_factory=list)
 
 
+def _gap_pair(g: PrecedenceGraph, x: int, y: int) -> _GapPair:
+    """The range of ``t_y - t_x`` on ``g``, with a timing at either end."""
+    high, to_high = max_gap_timing(g, x, y)
+    neg_low, to_low = max_gap_timing(g, y, x)
+    bands = {(p, v): (lo, hi) for v in range(g.n) for p, lo, hi in g.preds[v] if (p, v) in to_high or (p, v) in to_low}
+    return _GapPair(-neg_low, high, to_low, to_high, bands)
+
+
 def _events(a: str, span_a: PosSpan, b: str, span_b: PosSpan) -> list[PosEvent]:
     """The events of an overlap question: both starts, then the ends that exist."""
     (p1, p2), (q1, q2) = span_a, span_b
@@ -535,7 +543,7 @@ class TimingNetwork:
         else:
             # A network of the drift bisection: the gap decision's bound table costs far less
             # than one search (its whole-show simulations are what the flag avoids).
-            cheap = self._overlap_from_gaps(a, span_a, b, span_b)
+            cheap = self._overlap_from_gaps(a, span_a, b, span_b, local=True)
         if cheap is not _UNDECIDED:
             return cheap
         return self._overlap_by_search(a, span_a, b, span_b)
@@ -743,7 +751,7 @@ class TimingNetwork:
         return Witness(times, 0)
 
     def _overlap_from_gaps(
-        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, local: bool = False
     ) -> Witness | Literal[_Verdict.UNDECIDED] | None:
         """The exact answer from two longest gaps of the stretch's precedence graph, when each
         interval lies inside one stretch of its chain and neither robot's stretch feeds the
@@ -760,24 +768,34 @@ class TimingNetwork:
         L_a - s_y^lo + s_x^hi)`` meets that range.  A "yes" comes with a real timing: on the
         straight line between the two extreme timings ``t_y - t_x`` passes continuously through
         ``(A, B)``, where a bisection finds it.
+
+        ``local``: on the precedence graph of the question's causal past only, built for it (a
+        network of the drift bisection asks one question); else on the stretch's whole graph,
+        kept with its gap ranges for every question of the network.  The past holds every
+        ancestor of ``x`` and ``y`` with the same edges, so both give the same ranges; a stretch
+        end it lacks is no ancestor of either start.
         """
         (p1, p2), (q1, q2) = span_a, span_b
         if a == b or p2 is None or q2 is None:
             return _UNDECIDED
-        start, origin = self._origin([(a, p1), (b, q1), (a, p2), (b, q2)])
-        g, nodes = self._epoch_graph(origin, start)
-        sa, sb = self._stretch(nodes, a, p1, p2), self._stretch(nodes, b, q1, q2)
+        events = [(a, p1), (b, q1), (a, p2), (b, q2)]
+        start, origin = self._origin(events)
+        if local:
+            g, nodes = self._precedence_graph(events, start, self._needed(events, start))
+        else:
+            g, nodes = self._epoch_graph(origin, start)
+        sa, sb = self._stretch(nodes, a, p1, p2, local), self._stretch(nodes, b, q1, q2, local)
         if sa is None or sb is None:
             return _UNDECIDED
         (xa, xb, lx, hx), (ya, yb, ly, hy) = sa, sb
         anc = g.anc
-        if xb == ya or anc[ya, xb] or yb == xa or anc[xa, yb]:
+        if (xb is not None and (xb == ya or anc[ya, xb])) or (yb is not None and (yb == xa or anc[xa, yb])):
             return _UNDECIDED  # one interval's start waits for the other's robot
         len_a = _interp(self._phi[a], p2) - _interp(self._phi[a], p1)
         len_b = _interp(self._phi[b], q2) - _interp(self._phi[b], q1)
         if len_a <= _GAP_MARGIN or len_b <= _GAP_MARGIN:
             return _UNDECIDED
-        pair = self._gap_pair(origin, g, xa, ya)
+        pair = _gap_pair(g, xa, ya) if local else self._gap_pair(origin, g, xa, ya)
         lo_gap, hi_gap = -len_b - hy + lx, len_a - ly + hx
         if pair.high <= lo_gap - _GAP_MARGIN or pair.low >= hi_gap + _GAP_MARGIN:
             return None
@@ -800,9 +818,12 @@ class TimingNetwork:
             return _UNDECIDED
         return Witness({(a, p1): u1, (b, q1): v1, (a, p2): u2, (b, q2): v2}, 0)
 
-    def _stretch(self, nodes: _Nodes, r: str, p: float, end: float) -> tuple[int, int, float, float] | None:
+    def _stretch(
+        self, nodes: _Nodes, r: str, p: float, end: float, open_end: bool = False
+    ) -> tuple[int, int | None, float, float] | None:
         """The graph nodes that start and end the stretch of ``r``'s chain holding ``[p, end]``
-        (none if a barrier stand lies inside) and the band ``(lo, hi)`` from its start to ``p``."""
+        (none if a barrier stand lies inside) and the band ``(lo, hi)`` from its start to ``p``.
+        ``open_end``: a graph without the stretch's end will do (its end is then ``None``)."""
         steps = self._bar_steps[r]
         k = int(np.searchsorted(steps, p - 1.0, side="right"))  # first stand (s, s + 1) after p - 1
         if k < len(steps) and steps[k] < end:
@@ -812,7 +833,7 @@ class TimingNetwork:
         if not before <= p <= end <= after:
             return None
         na, nb = nodes.find(r, before), nodes.find(r, after)
-        if na is None or nb is None:
+        if na is None or (nb is None and not open_end):
             return None
         plo, phi = self._plo[r], self._phi[r]
         return na, nb, _interp(plo, p) - _interp(plo, before), _interp(phi, p) - _interp(phi, before)
@@ -821,11 +842,7 @@ class TimingNetwork:
         """The range of ``t_y - t_x`` on ``g`` with its extreme timings (kept per drift)."""
         key = (-1 if origin is None else origin, x, y)
         if key not in self._gap_pairs:
-            high, to_high = max_gap_timing(g, x, y)
-            neg_low, to_low = max_gap_timing(g, y, x)
-            bands = {(p, v): (lo, hi) for v in range(g.n) for p, lo, hi in g.preds[v]
-                     if (p, v) in to_high or (p, v) in to_low}
-            self._gap_pairs[key] = _GapPair(-neg_low, high, to_low, to_high, bands)
+            self._gap_pairs[key] = _gap_pair(g, x, y)
         return self._gap_pairs[key]
 
     def _gap_between(

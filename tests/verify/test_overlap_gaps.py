@@ -45,16 +45,17 @@ def test_gap_decisions_equal_the_search(net: TimingNetwork, data: st.DataObject)
         b = data.draw(st.sampled_from([r for r in net.robots if r != a]))  # the analysis asks two robots
         sa, sb = _span(net, data, a), _span(net, data, b)
         slow = net._overlap_by_search(a, sa, b, sb)
-        fast = net._overlap_from_gaps(a, sa, b, sb)
-        if fast is not _UNDECIDED:
-            assert (fast is None) == (slow is None), (a, sa, b, sb, fast, slow)
-        if isinstance(fast, Witness):
-            _admissible(net, fast)
-            (p1, p2), (q1, q2) = sa, sb
-            assert p2 is not None and q2 is not None
-            t = fast.times
-            assert t[(a, p1)] < t[(b, q2)] and t[(b, q1)] < t[(a, p2)]
-            assert t[(a, p1)] < t[(a, p2)] and t[(b, q1)] < t[(b, q2)]
+        # On the stretch's whole graph (kept per network) and on the question's past alone.
+        for fast in (net._overlap_from_gaps(a, sa, b, sb), net._overlap_from_gaps(a, sa, b, sb, local=True)):
+            if fast is not _UNDECIDED:
+                assert (fast is None) == (slow is None), (a, sa, b, sb, fast, slow)
+            if isinstance(fast, Witness):
+                _admissible(net, fast)
+                (p1, p2), (q1, q2) = sa, sb
+                assert p2 is not None and q2 is not None
+                t = fast.times
+                assert t[(a, p1)] < t[(b, q2)] and t[(b, q1)] < t[(a, p2)]
+                assert t[(a, p1)] < t[(a, p2)] and t[(b, q1)] < t[(b, q2)]
         # The whole question, with and without the prefilter, answers as the search does.
         assert (net.can_overlap_at(a, sa, b, sb) is None) == (slow is None)
         assert (net.can_overlap_at(a, sa, b, sb, prefilter=False) is None) == (slow is None)
@@ -86,11 +87,13 @@ def _behind_a_pairwise_barrier(drift: float) -> TimingNetwork:
 
 
 def test_gaps_decide_yes_and_no_past_a_pairwise_barrier() -> None:
-    yes = _behind_a_pairwise_barrier(0.05)._overlap_from_gaps("A", (3, 4), "B", (1, 2))
-    assert isinstance(yes, Witness)
-    no = _behind_a_pairwise_barrier(0.01)._overlap_from_gaps("A", (3, 4), "B", (1, 2))
-    assert no is None
+    for local in (False, True):
+        yes = _behind_a_pairwise_barrier(0.05)._overlap_from_gaps("A", (3, 4), "B", (1, 2), local=local)
+        assert isinstance(yes, Witness)
+        no = _behind_a_pairwise_barrier(0.01)._overlap_from_gaps("A", (3, 4), "B", (1, 2), local=local)
+        assert no is None
     # A synchronized start of B's interval waits for A: left to the search.
     chains = {"A": [Step(5.0), Step(barrier=0), Step(1.0)], "B": [Step(barrier=0), Step(1.0)]}
     net = TimingNetwork(chains, {0: ("A", "B")}, 0.05)
     assert net._overlap_from_gaps("A", (0, 1), "B", (1, 2)) is _UNDECIDED
+    assert net._overlap_from_gaps("A", (0, 1), "B", (1, 2), local=True) is _UNDECIDED
