@@ -11,7 +11,7 @@ reasonable time, their ratio, whether the two agree, and the bound table's share
     python benchmarks/bench_barriers.py [--old-up-to N] [--quick]
 
 ``--verify`` times instead the whole ``verify(plan)`` of the same shows, and the drift analysis
-alone (``analyze_timing``), against the timing analysis of the revision before the overlap
+inside it (``analyze_timing``), against the timing analysis of the revision before the overlap
 questions used the precedence graph (``reference_code.reference_timing``), in the same process,
 and checks that the two reports are identical (every diagnostic's repr, the summary, its data):
 
@@ -23,7 +23,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -77,20 +79,30 @@ def _report_key(r: Report) -> tuple[str, str, str]:
     return repr(r.diagnostics), r.summary, repr(r.summary_data)
 
 
-def _timed_verify(plan: Plan, analyze: object) -> tuple[Report, float]:
-    """``verify(plan)`` with ``analyze`` as its timing analysis, and its CPU seconds."""
+def _timed_verify(plan: Plan, analyze: Callable[..., Any]) -> tuple[Report, float, float]:
+    """``verify(plan)`` with ``analyze`` as its timing analysis: the report, its CPU seconds and
+    those of the timing analysis inside it."""
+    inside = [0.0]
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        t0 = time.process_time()
+        try:
+            return analyze(*args, **kwargs)
+        finally:
+            inside[0] += time.process_time() - t0
+
     saved = timing_package.analyze_timing
-    timing_package.analyze_timing = analyze  # type: ignore[assignment]
+    timing_package.analyze_timing = timed  # type: ignore[assignment]
     try:
         t0 = time.process_time()
         report = verify(plan)
-        return report, time.process_time() - t0
+        return report, time.process_time() - t0, inside[0]
     finally:
         timing_package.analyze_timing = saved
 
 
 def verify_table(sizes: tuple[int, ...], ref_up_to: int) -> None:
-    """Full verify and drift analysis, current against the reference revision."""
+    """Full verify and the drift analysis inside it, current against the reference revision."""
     from reference_code import BEFORE_PAIRWISE_OVERLAPS, reference_timing
 
     reference = reference_timing()
@@ -100,16 +112,10 @@ def verify_table(sizes: tuple[int, ...], ref_up_to: int) -> None:
     for n in sizes:
         plan = compile_source(pairwise_source(8, 200, n), f"pairwise_{n}.py").plan
         assert plan is not None
-        new_report, new_s = _timed_verify(plan, current)
-        t0 = time.process_time()
-        current(plan)
-        drift_s = time.process_time() - t0
+        new_report, new_s, drift_s = _timed_verify(plan, current)
         ref_v, ref_d, ratio, same = "-", "-", "-", "-"
         if n <= ref_up_to:
-            ref_report, ref_s = _timed_verify(plan, reference)
-            t0 = time.process_time()
-            reference(plan)
-            ref_drift = time.process_time() - t0
+            ref_report, ref_s, ref_drift = _timed_verify(plan, reference)
             ref_v, ref_d, ratio = f"{ref_s:.1f}", f"{ref_drift:.1f}", f"{ref_s / new_s:.1f}"
             same = str(_report_key(ref_report) == _report_key(new_report))
         print(f"{n:8d} {new_s:9.1f} {drift_s:8.1f} {ref_v:>13} {ref_d:>12} {ratio:>8} {same:>5}", flush=True)
