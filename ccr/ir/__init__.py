@@ -43,7 +43,7 @@ from ccr.ir.core import (
     named,
 )
 from ccr.ir.motion import Motion, Profile
-from ccr.ir.path import FloatArray, Path, PathPiece, PathSample
+from ccr.ir.path import FloatArray, Path, PathPiece, PathSample, PathTable
 
 __all__ = [
     "SPEED_STEP",
@@ -64,6 +64,7 @@ __all__ = [
     "PathMode",
     "PathPiece",
     "PathSample",
+    "PathTable",
     "Pose",
     "PoseSpec",
     "Profile",

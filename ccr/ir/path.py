@@ -13,6 +13,7 @@ rate is ``dh/ds = gear * k`` (compass radians, clockwise positive).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,3 +166,112 @@ def _integrate_piece(
     rx = (np.sin(hq) @ _GL_W) * rest
     ry = (np.cos(hq) @ _GL_W) * rest
     return x0 + g * (cx[cell] + rx), y0 + g * (cy[cell] + ry), h
+
+
+class PathTable:
+    """Many paths flattened into arrays, evaluated together: ``pose(path, s)`` gives the pose of
+    path ``path[i]`` at arc length ``s[i]`` for every ``i`` in one numpy pass.
+
+    Verification evaluates a robot's whole show (hundreds of paths) at a few times each; one
+    :meth:`Path.sample` call per path costs far more in Python than in arithmetic.  Lines and
+    arcs are evaluated elementwise with exactly the operations of :func:`_integrate_piece`, and
+    clothoid pieces by :func:`_integrate_piece` itself, from the same piece start poses, so every
+    result equals :meth:`Path.sample` bit for bit (``tests/ir/test_path.py`` checks it).
+    """
+
+    def __init__(self, paths: Sequence[Path]) -> None:
+        self.paths = tuple(paths)
+        self.length = np.array([p.length for p in self.paths], dtype=np.float64)
+        pieces: list[PathPiece | None] = []  # None: a path with no piece of positive length
+        first: list[int] = []
+        count: list[int] = []
+        s0: list[float] = []
+        for path in self.paths:
+            first.append(len(pieces))
+            live = [p for p in path.pieces if p.length > 0.0]
+            count.append(max(len(live), 1))
+            if not live:
+                pieces.append(None)
+                s0.append(0.0)
+            start = 0.0
+            for piece in live:
+                pieces.append(piece)
+                s0.append(start)
+                start = start + piece.length
+        self.first = np.array(first, dtype=np.intp)
+        self.count = np.array(count, dtype=np.intp)
+        self.pieces = tuple(pieces)
+        n = len(pieces)
+        self.s0 = np.array(s0, dtype=np.float64)
+        self.gear = np.array([1.0 if p is None else float(p.gear) for p in pieces], dtype=np.float64)
+        self.k = np.array([0.0 if p is None else p.k_start for p in pieces], dtype=np.float64)
+        self.clothoid = np.array([p is not None and p.k_start != p.k_end for p in pieces], dtype=bool)
+        # Lines and arcs only (a clothoid goes through _integrate_piece): dk is (k - k) / length.
+        self.dk = np.array(
+            [0.0 if p is None or p.k_start != p.k_end else (p.k_end - p.k_start) / p.length for p in pieces],
+            dtype=np.float64,
+        )
+        self.still = np.array([p is None for p in pieces], dtype=bool)
+        # Start pose of every piece, chained piece by piece as Path.sample does, all paths at once.
+        self.x0 = np.empty(n)
+        self.y0 = np.empty(n)
+        self.h0 = np.empty(n)
+        idx = self.first.copy()
+        self.x0[idx] = [p.start.x for p in self.paths]
+        self.y0[idx] = [p.start.y for p in self.paths]
+        self.h0[idx] = [math.radians(p.start.heading) for p in self.paths]
+        for step in range(1, int(self.count.max(initial=0))):
+            go = self.count > step
+            prev = idx[go] + step - 1
+            ex, ey, eh = self._integrate(prev, self.length_of(prev))
+            self.x0[prev + 1], self.y0[prev + 1], self.h0[prev + 1] = ex, ey, eh
+
+    def length_of(self, piece: npt.NDArray[np.intp]) -> FloatArray:
+        """Lengths of the pieces at flat indices ``piece``."""
+        return np.array([self.pieces[i].length for i in piece.tolist()], dtype=np.float64)  # type: ignore[union-attr]
+
+    def _integrate(self, piece: npt.NDArray[np.intp], u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Pose (x, y, heading radians) after ``u[i]`` metres of flat piece ``piece[i]``."""
+        x0, y0, h0 = self.x0[piece], self.y0[piece], self.h0[piece]
+        g = self.gear[piece]
+        # _integrate_piece's closed form, elementwise: heading_offset, then chord * sinc.
+        h = h0 + g * (self.k[piece] * u + 0.5 * self.dk[piece] * u * u)
+        half = 0.5 * (h - h0)
+        chord = g * u * np.sinc(half / math.pi)
+        mid = h0 + half
+        x = x0 + chord * np.sin(mid)
+        y = y0 + chord * np.cos(mid)
+        still = self.still[piece]
+        if still.any():
+            x[still], y[still], h[still] = x0[still], y0[still], h0[still]
+        curved = np.flatnonzero(self.clothoid[piece])
+        if curved.size:
+            for p in np.unique(piece[curved]).tolist():
+                sel = curved[piece[curved] == p]
+                clothoid = self.pieces[p]
+                assert clothoid is not None
+                qx, qy, qh = _integrate_piece(
+                    clothoid, float(self.x0[p]), float(self.y0[p]), float(self.h0[p]), u[sel]
+                )
+                x[sel], y[sel], h[sel] = qx, qy, qh
+        return x, y, h
+
+    def pose(self, path: npt.NDArray[np.intp], s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(x, y, heading in compass degrees) of path ``path[i]`` at arc length ``s[i]`` (clipped
+        to the path), equal to ``Path.sample`` of that path."""
+        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length[path])
+        first = self.first[path]
+        count = self.count[path]
+        piece = first.copy()
+        # The last piece whose start the arc length has reached (Path.sample's masks).
+        for step in range(1, int(count.max(initial=0))):
+            later = count > step
+            reached = np.zeros(piece.shape, dtype=bool)
+            reached[later] = s[later] >= self.s0[first[later] + step]
+            piece[reached] = first[reached] + step
+        x, y, h = self._integrate(piece, s - self.s0[piece])
+        return x, y, np.degrees(h)
+
+    def end_poses(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Every path's :meth:`Path.end_pose` as arrays (x, y, heading degrees)."""
+        return self.pose(np.arange(len(self.paths), dtype=np.intp), self.length.copy())

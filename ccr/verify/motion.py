@@ -14,9 +14,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
-from ccr.ir import heading_difference
-from ccr.schedule import Plan, RobotPlan, evaluate_robot, sample_times
+from ccr.ir import PathTable, Pose, Profile, heading_difference
+from ccr.schedule import Plan, RobotPlan, sample_times
 from ccr.verify.footprint import FloatArray, footprint_corners, footprint_radius
 
 __all__ = ["RobotMotion", "plan_grid"]
@@ -49,6 +50,19 @@ class RobotMotion:
         self.t_starts = np.array([ps.t_start for ps in segs], dtype=np.float64)
         self._seg_k = np.zeros(len(segs))
         self._s_start = np.zeros(len(segs))
+        self._profiles = _ProfileTable([ps.motion.profile for ps in segs])
+        moving = [j for j, ps in enumerate(segs) if ps.motion.path is not None]
+        self._has_path = np.zeros(len(segs), dtype=bool)
+        self._has_path[moving] = True
+        # Segment -> its row in the path table (waits have none).
+        self._path_row = np.full(len(segs), -1, dtype=np.intp)
+        self._path_row[moving] = np.arange(len(moving))
+        self._paths = PathTable([segs[j].motion.path for j in moving])  # type: ignore[misc]
+        end_x, end_y, end_h = self._paths.end_poses()
+        ends = iter(zip(end_x.tolist(), end_y.tolist(), end_h.tolist(), strict=True))
+        # Where a wait holds the robot: its segment's end pose.
+        self._hold = np.array([[ps.segment.end_pose.x, ps.segment.end_pose.y, ps.segment.end_pose.heading]
+                               for ps in segs], dtype=np.float64).reshape(-1, 3)
         prev = rp.decl.initial_pose
         travelled = 0.0
         for j, ps in enumerate(segs):
@@ -58,7 +72,7 @@ class RobotMotion:
                 length = 0.0
             else:
                 start = path.start
-                end = path.end_pose()
+                end = Pose(*next(ends))  # path.end_pose(), evaluated for every path at once
                 length = float(ps.motion.profile.s[-1])
                 self._seg_k[j] = max((max(abs(p.k_start), abs(p.k_end)) for p in path.pieces), default=0.0)
             # A pose jump between segments (never expected) still counts as motion, so the
@@ -83,22 +97,24 @@ class RobotMotion:
         self.delta = self._bound(grid[:-1], grid[1:], arc[:-1], arc[1:])
 
     def state(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Exact (x, y, heading) at ``times``: ``state_at`` restricted to the segments involved."""
+        """Exact (x, y, heading) at ``times``: ``state_at``, bit for bit, in one numpy pass over
+        every segment the times fall in."""
         times = np.asarray(times, dtype=np.float64)
-        decl = self.plan.decl
-        if times.size == 0:
-            return times.copy(), times.copy(), times.copy()
+        p = self.plan.decl.initial_pose
+        n = times.shape[0]
+        x, y, h = np.full(n, p.x), np.full(n, p.y), np.full(n, p.heading)
+        if n == 0 or self.t_starts.size == 0:
+            return x, y, h
         owner = np.searchsorted(self.t_starts, times, side="right") - 1
-        present = np.unique(owner[owner >= 0])
-        if present.size == 0:
-            p = decl.initial_pose
-            n = times.shape[0]
-            return np.full(n, p.x), np.full(n, p.y), np.full(n, p.heading)
-        # Only the segments some time falls in: each time's latest started segment among them is
-        # its own, and a batch spread over a long show does not walk every segment between.
-        segments = self.plan.segments
-        st = evaluate_robot(decl, tuple(segments[k] for k in present.tolist()), times)
-        return st.x, st.y, st.heading
+        placed = np.flatnonzero(owner >= 0)
+        seg = owner[placed]
+        moves = self._has_path[seg]
+        hold, held = placed[~moves], seg[~moves]
+        x[hold], y[hold], h[hold] = self._hold[held, 0], self._hold[held, 1], self._hold[held, 2]
+        go, seg = placed[moves], seg[moves]
+        s = self._profiles.progress(seg, times[go] - self.t_starts[seg])
+        x[go], y[go], h[go] = self._paths.pose(self._path_row[seg], s)
+        return x, y, h
 
     def corners_at(self, times: FloatArray, clearance: float = 0.0) -> FloatArray:
         """Footprint corners (n, 4, 2) at arbitrary show times."""
@@ -109,17 +125,13 @@ class RobotMotion:
         """Distance travelled since the show began (m, non-decreasing) at ``times``."""
         times = np.asarray(times, dtype=np.float64)
         out = np.zeros(times.shape)
+        if times.size == 0 or self.t_starts.size == 0:
+            return out
         j = np.searchsorted(self.t_starts, times, side="right") - 1
-        # Times grouped by segment in one sort (a mask per segment would cost samples x segments).
-        order = np.argsort(j, kind="stable")
-        groups = np.split(order, np.flatnonzero(np.diff(j[order])) + 1) if times.size else []
-        for sel in groups:
-            seg = int(j[sel[0]])
-            if seg < 0:
-                continue
-            ps = self.plan.segments[seg]
-            s_local, _ = ps.motion.profile.at(times[sel] - ps.t_start)
-            out[sel] = self._s_start[seg] + (s_local if ps.motion.path is not None else 0.0)
+        placed = np.flatnonzero(j >= 0)
+        seg = j[placed]
+        s_local = self._profiles.progress(seg, times[placed] - self.t_starts[seg])
+        out[placed] = self._s_start[seg] + np.where(self._has_path[seg], s_local, 0.0)
         return out
 
     def delta_between(self, ta: FloatArray, tb: FloatArray) -> FloatArray:
@@ -135,4 +147,61 @@ class RobotMotion:
         jb = np.searchsorted(self.t_starts, tb, side="right") - 1
         k = np.where(ja == jb, self._seg_k[np.clip(jb, 0, None)] if len(self._seg_k) else 0.0, self.k_max)
         out: FloatArray = np.abs(ds) * (1.0 + self.radius * k)
+        return out
+
+
+class _ProfileTable:
+    """Many segments' speed profiles flattened: progress ``s`` of segment ``seg[i]`` at local
+    time ``t[i]`` for every ``i`` in one numpy pass, equal bit for bit to ``Profile.at`` (which
+    clips to the profile's duration and calls ``np.interp`` on its tabulation).
+
+    ``np.interp`` finds the ``j`` with ``t[j] <= x < t[j + 1]`` and returns ``s[j]`` at a knot
+    or at the last one, else ``slope * (x - t[j]) + s[j]`` with ``slope = (s[j+1] - s[j]) /
+    (t[j+1] - t[j])``; those operations are repeated here elementwise.
+    """
+
+    def __init__(self, profiles: list[Profile]) -> None:
+        tables = [(p.t, p.s) for p in profiles]
+        sizes = np.array([t.size for t, _ in tables], dtype=np.intp)
+        self.first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp) if tables else sizes
+        self.last = self.first + sizes - 1
+        self.t = np.concatenate([t for t, _ in tables]) if tables else np.zeros(0)
+        self.s = np.concatenate([s for _, s in tables]) if tables else np.zeros(0)
+        self.duration = np.array([p.duration for p in profiles], dtype=np.float64)
+        # Each segment's knots shifted into a range of their own, so that one searchsorted finds
+        # every query's knot up to rounding (corrected exactly in :meth:`progress`).
+        span = 2.0 ** math.ceil(math.log2(float(self.duration.max(initial=0.0)) + 2.0))
+        self._span = span
+        owner = np.repeat(np.arange(sizes.size), sizes)
+        self._key = self.t + owner * span
+
+    def progress(self, seg: npt.NDArray[np.intp], t: FloatArray) -> FloatArray:
+        """``profiles[seg[i]].at(t[i])[0]`` for every ``i``."""
+        tc = np.clip(t, 0.0, self.duration[seg])
+        first, last = self.first[seg], self.last[seg]
+        j = np.searchsorted(self._key, (tc + 0.0) + seg * self._span, side="right") - 1
+        j = np.clip(j, first, last)
+        tab_t, tab_s = self.t, self.s
+        while True:
+            up = (j < last) & (tab_t[np.minimum(j + 1, last)] <= tc)
+            down = (j > first) & (tab_t[j] > tc)
+            if not (up.any() or down.any()):
+                break
+            j = j + up - down
+        out = tab_s[j].copy()
+        inner = np.flatnonzero((j < last) & (tab_t[j] != tc) & (tc >= tab_t[first]))
+        if inner.size:
+            k = j[inner]
+            x = tc[inner]
+            slope = (tab_s[k + 1] - tab_s[k]) / (tab_t[k + 1] - tab_t[k])
+            val = slope * (x - tab_t[k]) + tab_s[k]
+            bad = np.isnan(val)
+            if bad.any():
+                # np.interp's fallbacks for infinite slopes.
+                val[bad] = slope[bad] * (x[bad] - tab_t[k[bad] + 1]) + tab_s[k[bad] + 1]
+                still = np.isnan(val) & (tab_s[k] == tab_s[k + 1])
+                val[still] = tab_s[k[still]]
+            out[inner] = val
+        below = tc < tab_t[first]
+        out[below] = tab_s[first[below]]
         return out
