@@ -23,6 +23,7 @@ FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
     "footprint_corners",
+    "footprint_extent",
     "footprint_radius",
     "rect_separation",
     "rect_signed_distance",
@@ -63,9 +64,48 @@ def footprint_corners(
     cy = y + fp.offset * fy
     along = _ALONG[None, :] * half_l
     across = _ACROSS[None, :] * half_w
-    px = cx[:, None] + along * fx[:, None] + across * rx[:, None]
-    py = cy[:, None] + along * fy[:, None] + across * ry[:, None]
-    return np.stack([px, py], axis=-1)
+    out: FloatArray = np.empty((cx.shape[0], 4, 2))
+    # Written into the result in place (a stack would copy every corner once more); the same
+    # products and sums in the same order: (centre + along * forward) + across * right.
+    px, py = out[:, :, 0], out[:, :, 1]
+    np.multiply(along, fx[:, None], out=px)
+    np.add(cx[:, None], px, out=px)
+    px += across * rx[:, None]
+    np.multiply(along, fy[:, None], out=py)
+    np.add(cy[:, None], py, out=py)
+    py += across * ry[:, None]
+    return out
+
+
+def footprint_extent(
+    rtype: RobotType,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    clearance: float = 0.0,
+) -> FloatArray:
+    """The axis-aligned extent (xmin, ymin, xmax, ymax) of each pose's footprint, shape (n, 4):
+    exactly the minima and maxima of :func:`footprint_corners`' coordinates, without them.
+
+    A corner's x is ``(cx + a * fx) + b * rx`` with ``a = +-half_l`` and ``b = +-half_w``;
+    rounding is monotone in each addend, so the smallest is the corner taking ``-|half_l fx|``
+    and ``-|half_w rx|`` (likewise for y and for the largest), computed here directly.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    y = np.atleast_1d(np.asarray(y, dtype=np.float64))
+    fx, fy, rx, ry = _axes(np.atleast_1d(heading))
+    fp = rtype.footprint
+    half_l = fp.length / 2.0 + clearance
+    half_w = fp.width / 2.0 + clearance
+    cx = x + fp.offset * fx
+    cy = y + fp.offset * fy
+    out: FloatArray = np.empty((cx.shape[0], 4))
+    for axis, (centre, f, r) in enumerate(((cx, fx, rx), (cy, fy, ry))):
+        reach_l = np.abs(half_l * f)
+        reach_w = np.abs(half_w * r)
+        out[:, axis] = (centre - reach_l) - reach_w
+        out[:, axis + 2] = (centre + reach_l) + reach_w
+    return out
 
 
 def footprint_radius(rtype: RobotType, clearance: float = 0.0) -> float:
@@ -131,15 +171,17 @@ def rect_signed_distance(corners_a: FloatArray, corners_b: FloatArray) -> FloatA
     overlap, and minus the value is the penetration depth (as :func:`rect_separation`).
     """
     sep = rect_separation(corners_a, corners_b)
+    # Only the disjoint pairs need the Euclidean distance (row by row, so computing it for a
+    # subset gives the same values); overlapping ones keep their separation.
+    apart = np.flatnonzero(sep > 0.0)
+    out: FloatArray = sep.copy()
+    if apart.size == 0:
+        return out
+    ca, cb = corners_a[apart], corners_b[apart]
     # Disjoint convex polygons: the closest pair involves a vertex of one and an edge of the other.
-    a_next = np.roll(corners_a, -1, axis=1)
-    b_next = np.roll(corners_b, -1, axis=1)
-    d_ab = _point_segment_distance(
-        corners_a[:, :, None, :], corners_b[:, None, :, :], b_next[:, None, :, :]
-    )
-    d_ba = _point_segment_distance(
-        corners_b[:, :, None, :], corners_a[:, None, :, :], a_next[:, None, :, :]
-    )
-    dist = np.minimum(d_ab.min(axis=(1, 2)), d_ba.min(axis=(1, 2)))
-    out: FloatArray = np.where(sep > 0.0, dist, sep)
+    a_next = np.roll(ca, -1, axis=1)
+    b_next = np.roll(cb, -1, axis=1)
+    d_ab = _point_segment_distance(ca[:, :, None, :], cb[:, None, :, :], b_next[:, None, :, :])
+    d_ba = _point_segment_distance(cb[:, :, None, :], ca[:, None, :, :], a_next[:, None, :, :])
+    out[apart] = np.minimum(d_ab.min(axis=(1, 2)), d_ba.min(axis=(1, 2)))
     return out

@@ -45,7 +45,7 @@ from ccr.diagnostics import Diagnostic, SrcLoc, error, warning
 from ccr.ir import ForbiddenArea
 from ccr.schedule import Plan, RobotPlan
 from ccr.verify.episodes import Episode, Query, Search, search_episodes
-from ccr.verify.footprint import FloatArray, footprint_corners, rect_signed_distance
+from ccr.verify.footprint import FloatArray, footprint_extent, rect_signed_distance
 from ccr.verify.motion import RobotMotion, plan_grid
 
 __all__ = ["BLOCK_SAMPLES", "SLICE_BLOCKS", "check_geometry"]
@@ -64,11 +64,9 @@ BlockMap = dict[tuple[int, int], list[int]]
 
 def _block_boxes(motion: RobotMotion, block: int, grow: float) -> FloatArray:
     """Per block: (xmin, ymin, xmax, ymax) of the swept footprint, grown by ``grow`` (m)."""
-    c = motion.corners
-    n = c.shape[0]
-    # The four corners one by one: a reduction over a length-4 axis is many times slower.
-    lo = np.minimum(np.minimum(c[:, 0], c[:, 1]), np.minimum(c[:, 2], c[:, 3]))
-    hi = np.maximum(np.maximum(c[:, 0], c[:, 1]), np.maximum(c[:, 2], c[:, 3]))
+    e = motion.extent
+    n = e.shape[0]
+    lo, hi = e[:, :2], e[:, 2:]
     starts = np.arange(0, max(n - 1, 1), block)
     nxt = np.minimum(starts + block, n - 1)
     bmin = np.minimum(np.minimum.reduceat(lo, starts, axis=0), lo[nxt])
@@ -189,6 +187,16 @@ def _edge_margin(corners: FloatArray, width: float, depth: float) -> FloatArray:
     m = np.minimum(np.minimum(px + width / 2.0, width / 2.0 - px), np.minimum(py, depth - py))
     out: FloatArray = m.min(axis=-1)
     return out
+
+
+def _extent_margin(extent: FloatArray, width: float, depth: float) -> FloatArray:
+    """:func:`_edge_margin` from the footprints' extents (n, 4), equal to it: each term is
+    monotone in the corner coordinate, so its minimum over the corners is at the extreme one."""
+    m: FloatArray = np.minimum(
+        np.minimum(extent[:, 0] + width / 2.0, width / 2.0 - extent[:, 2]),
+        np.minimum(extent[:, 1], depth - extent[:, 3]),
+    )
+    return m
 
 
 def _overlap(a: FloatArray, b: FloatArray) -> npt.NDArray[np.bool_]:
@@ -339,19 +347,19 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
         sl = slice(pb.s0, pb.s1 + 1)
         if pb.kind == "edge":
             # Without a clearance the inflated footprint is the footprint the motion holds.
-            inflated = (
-                m.corners[sl]
+            extent = (
+                m.extent[sl]
                 if ctx.clearance == 0.0
-                else footprint_corners(m.rtype, m.x[sl], m.y[sl], m.heading[sl], ctx.clearance)
+                else footprint_extent(m.rtype, m.x[sl], m.y[sl], m.heading[sl], ctx.clearance)
             )
-            f = _edge_margin(inflated, ctx.width, ctx.depth)
+            f = _extent_margin(extent, ctx.width, ctx.depth)
             out.append((m.grid[sl], f, m.delta[pb.s0 : pb.s1]))
             continue
-        c = m.corners[sl]
+        c = m.corners_between(pb.s0, pb.s1)
         if pb.kind == "pair":
             o = ctx.motions[pb.other]
             ca.append(c)
-            cb.append(o.corners[sl])
+            cb.append(o.corners_between(pb.s0, pb.s1))
             delta = m.delta[pb.s0 : pb.s1] + o.delta[pb.s0 : pb.s1]
         else:
             ca.append(c)

@@ -11,6 +11,7 @@ metre.  Any jump between consecutive segments' poses is added to ``S``
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -18,7 +19,7 @@ import numpy.typing as npt
 
 from ccr.ir import PathTable, Pose, Profile, heading_difference
 from ccr.schedule import Plan, RobotPlan, sample_times
-from ccr.verify.footprint import FloatArray, footprint_corners, footprint_radius
+from ccr.verify.footprint import FloatArray, footprint_corners, footprint_extent, footprint_radius
 
 __all__ = ["RobotMotion", "plan_grid"]
 
@@ -91,10 +92,22 @@ class RobotMotion:
             st = rp.state_at(grid)
             x, y, h = st.x, st.y, st.heading
         self.x, self.y, self.heading = x, y, h
-        self.corners = footprint_corners(self.rtype, x, y, h)
+        # The footprint's bounding box at every sample (what the broad phase and the stage edges
+        # need); the corners themselves only where asked (:meth:`corners_between`).
+        self.extent = footprint_extent(self.rtype, x, y, h)
         # The bound between consecutive samples, from one evaluation of the distance travelled.
         arc = self.arc_at(grid)
         self.delta = self._bound(grid[:-1], grid[1:], arc[:-1], arc[1:])
+
+    @functools.cached_property
+    def corners(self) -> FloatArray:
+        """Footprint corners (samples, 4, 2) at every sample of the grid."""
+        return footprint_corners(self.rtype, self.x, self.y, self.heading)
+
+    def corners_between(self, s0: int, s1: int) -> FloatArray:
+        """``corners[s0 : s1 + 1]``, computed for those samples only (elementwise, so equal)."""
+        sl = slice(s0, s1 + 1)
+        return footprint_corners(self.rtype, self.x[sl], self.y[sl], self.heading[sl])
 
     def state(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Exact (x, y, heading) at ``times``: ``state_at``, bit for bit, in one numpy pass over
