@@ -1,6 +1,6 @@
 """The geometric checker against an older revision of itself, in the same run: verdict and speed.
 
-    nice -n 15 python benchmarks/bench_geometry.py [--reference 45715f9] [--quick]
+    nice -n 15 python benchmarks/bench_geometry.py [--reference 45715f9] [--quick] [--only TEXT] [--no-jobs]
 
 For every example, generated sparse and crowded shows (``bench_compile.generate_show``,
 ``bench_timing.show_source``) and synthetic plans of up to 300 robots (``bench_verify``), at
@@ -68,7 +68,8 @@ def cases(quick: bool, cache: Path) -> list[tuple[str, Callable[[], Plan]]]:
     for p in sorted((root / "examples").glob("*.py")):
         out.append((p.name, compiled(p.stem, None, p)))
     shows = [("sparse", 8, 50), ("crowded", 8, 50)] if quick else [
-        ("sparse", 8, 200), ("sparse", 16, 100), ("sparse", 32, 50), ("crowded", 8, 200), ("crowded", 16, 100),
+        ("sparse", 8, 200), ("sparse", 16, 100), ("sparse", 32, 50), ("sparse", 8, 800),
+        ("crowded", 8, 200), ("crowded", 16, 100), ("crowded", 8, 800),
     ]
     for kind, n, m in shows:
         text = generate_show(n, m, 1)[0] if kind == "sparse" else show_source(n, m)
@@ -84,6 +85,9 @@ def main() -> None:
     ap.add_argument("--reference", default=BEFORE_ISSUE_13, help="git revision of the reference checker")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/ccr-bench-geometry"))
+    ap.add_argument("--only", action="append", default=[], metavar="TEXT",
+                    help="run only the shows whose name contains TEXT (repeatable)")
+    ap.add_argument("--no-jobs", action="store_true", help="skip the jobs=2 wall-time comparison")
     args = ap.parse_args()
     reference = reference_geometry(args.reference)
     print(f"reference {args.reference}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
@@ -91,13 +95,15 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     differ = 0
     for name, make in cases(args.quick, args.cache):
+        if args.only and not any(text in name for text in args.only):
+            continue
         plan = make()
         for clearance in (0.0, 0.05):
             old, t_old = _cpu(reference, plan, clearance)
             new, t_new = _cpu(check_geometry, plan, clearance)
             same = old == new
             differ += not same
-            speedup = _wall(plan, clearance, 1) / _wall(plan, clearance, 2)
+            speedup = float("nan") if args.no_jobs else _wall(plan, clearance, 1) / _wall(plan, clearance, 2)
             ratio = t_old / t_new if t_new > 0 else float("nan")
             print(f"| {name} | {clearance * 100:.0f} cm | {len(new)} | {'yes' if same else '**NO**'} | "
                   f"{t_old:.2f} | {t_new:.2f} | {ratio:.1f} | {speedup:.2f} |", flush=True)

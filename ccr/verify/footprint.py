@@ -118,15 +118,12 @@ def footprint_radius(rtype: RobotType, clearance: float = 0.0) -> float:
     return math.hypot(abs(fp.offset) + fp.length / 2.0 + clearance, fp.width / 2.0 + clearance)
 
 
-def _edge_normals(corners: FloatArray) -> FloatArray:
-    """The two distinct unit edge normals of each rectangle, shape (n, 2, 2)."""
-    e0 = corners[:, 1] - corners[:, 0]
-    e1 = corners[:, 2] - corners[:, 1]
-    n0 = np.stack([-e0[:, 1], e0[:, 0]], -1)
-    n1 = np.stack([-e1[:, 1], e1[:, 0]], -1)
-    normals = np.stack([n0, n1], 1)
-    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
-    return normals / np.where(norm > 0.0, norm, 1.0)
+def _fold(op: np.ufunc, values: list[FloatArray]) -> FloatArray:
+    """``op`` over ``values`` from the first to the last, as ``op.reduce`` takes them."""
+    out = values[0]
+    for v in values[1:]:
+        out = op(out, v)
+    return out
 
 
 def rect_separation(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
@@ -139,29 +136,51 @@ def rect_separation(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
     depth (the shortest translation that separates them; for convex polygons it is attained on
     an edge normal).
     """
-    axes = np.concatenate([_edge_normals(corners_a), _edge_normals(corners_b)], axis=1)
-    # Projections written out per coordinate (the same products and sums as a dot product,
-    # without einsum's set-up on every call).
-    ax, ay = axes[:, :, None, 0], axes[:, :, None, 1]
-    pa = ax * corners_a[:, None, :, 0] + ay * corners_a[:, None, :, 1]
-    pb = ax * corners_b[:, None, :, 0] + ay * corners_b[:, None, :, 1]
-    gap = np.maximum(pb.min(-1) - pa.max(-1), pa.min(-1) - pb.max(-1))
-    out: FloatArray = gap.max(axis=1)
+    # Written out per column: one normal and one corner coordinate at a time over all pairs
+    # (reductions over axes of length 4 cost many times the arithmetic).  The same products,
+    # sums and quotients as the (n, 4, 4) form -- a dot product ``nx * x + ny * y`` per corner,
+    # ``sqrt(nx * nx + ny * ny)`` per normal -- and the minima and maxima taken corner after
+    # corner and axis after axis in index order, as a reduction does, so the result is the same
+    # to the last bit (``tests/verify/test_geometry.py`` checks it against the array form).
+    ax = [corners_a[:, c, 0] for c in range(4)]
+    ay = [corners_a[:, c, 1] for c in range(4)]
+    bx = [corners_b[:, c, 0] for c in range(4)]
+    by = [corners_b[:, c, 1] for c in range(4)]
+    best: FloatArray | None = None
+    for xs, ys in ((ax, ay), (bx, by)):
+        for i in (0, 1):
+            ex, ey = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
+            nx, ny = -ey, ex
+            norm = np.sqrt(nx * nx + ny * ny)
+            scale = np.where(norm > 0.0, norm, 1.0)
+            nx, ny = nx / scale, ny / scale
+            pa = [nx * ax[c] + ny * ay[c] for c in range(4)]
+            pb = [nx * bx[c] + ny * by[c] for c in range(4)]
+            gap = np.maximum(_fold(np.minimum, pb) - _fold(np.maximum, pa), _fold(np.minimum, pa) - _fold(np.maximum, pb))
+            best = gap if best is None else np.maximum(best, gap)
+    assert best is not None
+    out: FloatArray = best
     return out
 
 
-def _point_segment_distance(points: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    """Distances from points to segments ab, broadcasting over leading axes (last axis = 2)."""
-    px, py = points[..., 0], points[..., 1]
-    ax, ay = a[..., 0], a[..., 1]
-    abx, aby = b[..., 0] - ax, b[..., 1] - ay
-    denom = abx * abx + aby * aby
-    t = ((px - ax) * abx + (py - ay) * aby) / np.where(denom > 0.0, denom, 1.0)
-    t = np.clip(t, 0.0, 1.0)
-    dx = px - (ax + t * abx)
-    dy = py - (ay + t * aby)
-    out: FloatArray = np.sqrt(dx * dx + dy * dy)
-    return out
+def _vertex_edge_distance(points: FloatArray, polygon: FloatArray) -> FloatArray:
+    """Per row, the smallest distance from the 4 corners of ``points`` (n, 4, 2) to the 4 edges
+    of ``polygon`` (n, 4, 2), one corner and one edge at a time over all rows."""
+    best: FloatArray | None = None
+    for j in range(4):
+        ax, ay = polygon[:, j, 0], polygon[:, j, 1]
+        abx, aby = polygon[:, (j + 1) % 4, 0] - ax, polygon[:, (j + 1) % 4, 1] - ay
+        denom = abx * abx + aby * aby
+        denom = np.where(denom > 0.0, denom, 1.0)
+        for i in range(4):
+            px, py = points[:, i, 0], points[:, i, 1]
+            t = np.clip(((px - ax) * abx + (py - ay) * aby) / denom, 0.0, 1.0)
+            dx = px - (ax + t * abx)
+            dy = py - (ay + t * aby)
+            d = np.sqrt(dx * dx + dy * dy)
+            best = d if best is None else np.minimum(best, d)
+    assert best is not None
+    return best
 
 
 def rect_signed_distance(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
@@ -178,10 +197,8 @@ def rect_signed_distance(corners_a: FloatArray, corners_b: FloatArray) -> FloatA
     if apart.size == 0:
         return out
     ca, cb = corners_a[apart], corners_b[apart]
-    # Disjoint convex polygons: the closest pair involves a vertex of one and an edge of the other.
-    a_next = np.roll(ca, -1, axis=1)
-    b_next = np.roll(cb, -1, axis=1)
-    d_ab = _point_segment_distance(ca[:, :, None, :], cb[:, None, :, :], b_next[:, None, :, :])
-    d_ba = _point_segment_distance(cb[:, :, None, :], ca[:, None, :, :], a_next[:, None, :, :])
-    out[apart] = np.minimum(d_ab.min(axis=(1, 2)), d_ba.min(axis=(1, 2)))
+    # Disjoint convex polygons: the closest pair involves a vertex of one and an edge of the
+    # other.  Distances are never negative zeros, so their minimum is the same in any order.
+    dist = np.minimum(_vertex_edge_distance(ca, cb), _vertex_edge_distance(cb, ca))
+    out[apart] = dist
     return out

@@ -1,0 +1,112 @@
+"""A robot's motion as verification evaluates it: every vectorised form equals the scalar one
+to the last bit (diagnostics report windows and distances from these values)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ccr.ir import FloatArray, Scene
+from ccr.ir.robot_types import EV3, HUMAN
+from ccr.schedule import evaluate_robot
+from ccr.verify.footprint import footprint_corners, footprint_extent, rect_separation, rect_signed_distance
+from ccr.verify.motion import RobotMotion, plan_grid
+from tests.verify.plan_builder import make_plan, robot
+
+moves = st.one_of(
+    st.tuples(st.just("move"), st.floats(-1.5, 1.5).filter(lambda d: abs(d) > 0.05), st.floats(0.2, 1.0)),
+    st.tuples(st.sampled_from(["circleLeft", "circleRight"]), st.floats(0.25, 1.0), st.floats(10.0, 360.0),
+              st.floats(0.2, 1.0)),
+    st.tuples(st.just("wait"), st.floats(0.0, 1.5)),
+)
+
+
+def _bits(a: FloatArray) -> FloatArray:
+    return np.asarray(a, dtype=np.float64).view(np.int64)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(moves, min_size=1, max_size=6), st.sampled_from([None, 0.5]), st.booleans(), st.data())
+def test_state_and_distance_travelled_equal_the_plan_s_evaluation(mv, accel, human, data) -> None:  # type: ignore[no-untyped-def]
+    plan = make_plan([robot("A", (0.3, 1.0, 30.0), mv, accel=accel, rtype=HUMAN if human else EV3)], Scene(4.0, 4.0))
+    rp = plan.robots[0]
+    motion = RobotMotion(rp, plan_grid(plan))
+    edges = [t for ps in rp.segments for t in (ps.t_start, ps.t_end, np.nextafter(ps.t_start, -1.0))]
+    inner = data.draw(st.lists(st.floats(-1.0, plan.duration + 1.0), max_size=20))
+    times = np.array(edges + inner + [-1.0, 0.0, plan.duration, plan.duration + 2.0])
+    x, y, h = motion.state(times)
+    expect = evaluate_robot(rp.decl, rp.segments, times)
+    assert np.array_equal(_bits(x), _bits(expect.x))
+    assert np.array_equal(_bits(y), _bits(expect.y))
+    assert np.array_equal(_bits(h), _bits(expect.heading))
+    # Distance travelled: each segment's profile on its own, as Profile.at computes it.
+    arc = motion.arc_at(times)
+    owner = np.searchsorted(motion.t_starts, times, side="right") - 1
+    for i, t in enumerate(times.tolist()):
+        j = int(owner[i])
+        if j < 0:
+            assert arc[i] == 0.0
+            continue
+        ps = rp.segments[j]
+        s_local, _ = ps.motion.profile.at(np.array([t - ps.t_start]))
+        want = motion._s_start[j] + (s_local[0] if ps.motion.path is not None else 0.0)
+        assert _bits(arc[i : i + 1])[0] == _bits(np.array([want]))[0]
+
+
+def _array_separation(ca: FloatArray, cb: FloatArray) -> FloatArray:
+    """rect_separation in the (n, 4, 4) array form it had before it was written out per column."""
+
+    def normals(c: FloatArray) -> FloatArray:
+        e0 = c[:, 1] - c[:, 0]
+        e1 = c[:, 2] - c[:, 1]
+        n = np.stack([np.stack([-e0[:, 1], e0[:, 0]], -1), np.stack([-e1[:, 1], e1[:, 0]], -1)], 1)
+        norm = np.linalg.norm(n, axis=-1, keepdims=True)
+        out: FloatArray = n / np.where(norm > 0.0, norm, 1.0)
+        return out
+
+    axes = np.concatenate([normals(ca), normals(cb)], axis=1)
+    ax, ay = axes[:, :, None, 0], axes[:, :, None, 1]
+    pa = ax * ca[:, None, :, 0] + ay * ca[:, None, :, 1]
+    pb = ax * cb[:, None, :, 0] + ay * cb[:, None, :, 1]
+    gap: FloatArray = np.maximum(pb.min(-1) - pa.max(-1), pa.min(-1) - pb.max(-1)).max(axis=1)
+    return gap
+
+
+def _array_distance(ca: FloatArray, cb: FloatArray) -> FloatArray:
+    def point_segment(p: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+        abx, aby = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
+        denom = abx * abx + aby * aby
+        t = ((p[..., 0] - a[..., 0]) * abx + (p[..., 1] - a[..., 1]) * aby) / np.where(denom > 0.0, denom, 1.0)
+        t = np.clip(t, 0.0, 1.0)
+        dx, dy = p[..., 0] - (a[..., 0] + t * abx), p[..., 1] - (a[..., 1] + t * aby)
+        out: FloatArray = np.sqrt(dx * dx + dy * dy)
+        return out
+
+    sep = _array_separation(ca, cb)
+    d_ab = point_segment(ca[:, :, None, :], cb[:, None, :, :], np.roll(cb, -1, axis=1)[:, None, :, :])
+    d_ba = point_segment(cb[:, :, None, :], ca[:, None, :, :], np.roll(ca, -1, axis=1)[:, None, :, :])
+    out: FloatArray = np.where(sep > 0.0, np.minimum(d_ab.min(axis=(1, 2)), d_ba.min(axis=(1, 2))), sep)
+    return out
+
+
+def test_rectangle_distances_and_extents_equal_the_array_forms() -> None:
+    rng = np.random.default_rng(7)
+    n = 4000
+    # Random poses, and axis-aligned ones on a coarse lattice (exact touches, zero components).
+    x = np.concatenate([rng.uniform(-1, 1, n), rng.integers(-3, 3, n) * 0.05])
+    y = np.concatenate([rng.uniform(-1, 1, n), rng.integers(-3, 3, n) * 0.05])
+    h = np.concatenate([rng.uniform(-400, 400, n), rng.choice([0.0, 90.0, 180.0, 270.0, -90.0], n)])
+    x2 = np.concatenate([x[:n] + rng.uniform(-0.5, 0.5, n), rng.integers(-3, 3, n) * 0.05])
+    y2 = np.concatenate([y[:n] + rng.uniform(-0.5, 0.5, n), rng.integers(-3, 3, n) * 0.05])
+    h2 = np.concatenate([rng.uniform(-400, 400, n), rng.choice([0.0, 90.0, 180.0], n)])
+    for rtype in (EV3, HUMAN):
+        for clearance in (0.0, 0.05):
+            ca = footprint_corners(rtype, x, y, h, clearance)
+            cb = footprint_corners(rtype, x2, y2, h2, clearance)
+            assert np.array_equal(_bits(rect_separation(ca, cb)), _bits(_array_separation(ca, cb)))
+            assert np.array_equal(_bits(rect_signed_distance(ca, cb)), _bits(_array_distance(ca, cb)))
+            ext = footprint_extent(rtype, x, y, h, clearance)
+            want = np.stack([ca[:, :, 0].min(1), ca[:, :, 1].min(1), ca[:, :, 0].max(1), ca[:, :, 1].max(1)], 1)
+            assert np.array_equal(_bits(ext), _bits(want))
+    assert (_array_separation(ca, cb) > 0).any() and (_array_separation(ca, cb) <= 0).any()
