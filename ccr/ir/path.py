@@ -228,7 +228,7 @@ class PathTable:
 
     def length_of(self, piece: npt.NDArray[np.intp]) -> FloatArray:
         """Lengths of the pieces at flat indices ``piece``."""
-        return np.array([self.pieces[i].length for i in piece.tolist()], dtype=np.float64)  # type: ignore[union-attr]
+        return np.array([self.pieces[i].length for i in piece.tolist()], dtype=np.float64)
 
     def _integrate(self, piece: npt.NDArray[np.intp], u: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Pose (x, y, heading radians) after ``u[i]`` metres of flat piece ``piece[i]``."""
@@ -250,9 +250,7 @@ class PathTable:
                 sel = curved[piece[curved] == p]
                 clothoid = self.pieces[p]
                 assert clothoid is not None
-                qx, qy, qh = _integrate_piece(
-                    clothoid, float(self.x0[p]), float(self.y0[p]), float(self.h0[p]), u[sel]
-                )
+                qx, qy, qh = _integrate_piece(clothoid, float(self.x0[p]), float(self.y0[p]), float(self.h0[p]), u[sel])
                 x[sel], y[sel], h[sel] = qx, qy, qh
         return x, y, h
 

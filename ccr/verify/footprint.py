@@ -156,7 +156,9 @@ def rect_separation(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
             nx, ny = nx / scale, ny / scale
             pa = [nx * ax[c] + ny * ay[c] for c in range(4)]
             pb = [nx * bx[c] + ny * by[c] for c in range(4)]
-            gap = np.maximum(_fold(np.minimum, pb) - _fold(np.maximum, pa), _fold(np.minimum, pa) - _fold(np.maximum, pb))
+            low_a, high_a = _fold(np.minimum, pa), _fold(np.maximum, pa)
+            low_b, high_b = _fold(np.minimum, pb), _fold(np.maximum, pb)
+            gap = np.maximum(low_b - high_a, low_a - high_b)
             best = gap if best is None else np.maximum(best, gap)
     assert best is not None
     out: FloatArray = best

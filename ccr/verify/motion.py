@@ -62,8 +62,10 @@ class RobotMotion:
         end_x, end_y, end_h = self._paths.end_poses()
         ends = iter(zip(end_x.tolist(), end_y.tolist(), end_h.tolist(), strict=True))
         # Where a wait holds the robot: its segment's end pose.
-        self._hold = np.array([[ps.segment.end_pose.x, ps.segment.end_pose.y, ps.segment.end_pose.heading]
-                               for ps in segs], dtype=np.float64).reshape(-1, 3)
+        self._hold = np.array(
+            [[ps.segment.end_pose.x, ps.segment.end_pose.y, ps.segment.end_pose.heading] for ps in segs],
+            dtype=np.float64,
+        ).reshape(-1, 3)
         prev = rp.decl.initial_pose
         travelled = 0.0
         for j, ps in enumerate(segs):
@@ -201,7 +203,7 @@ class _ProfileTable:
             if not (up.any() or down.any()):
                 break
             j = j + up - down
-        out = tab_s[j].copy()
+        out: FloatArray = tab_s[j].copy()
         inner = np.flatnonzero((j < last) & (tab_t[j] != tc) & (tc >= tab_t[first]))
         if inner.size:
             k = j[inner]

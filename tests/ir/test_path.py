@@ -16,7 +16,9 @@ piece = st.builds(
     curvature,
     curvature,
 )
-arc = st.builds(lambda g, length, k: PathPiece(g, length, k, k), st.sampled_from([1, -1]), st.floats(0.0, 2.0), curvature)
+arc = st.builds(
+    lambda g, length, k: PathPiece(g, length, k, k), st.sampled_from([1, -1]), st.floats(0.0, 2.0), curvature
+)
 path = st.builds(
     Path,
     st.builds(Pose, st.floats(-3.0, 3.0), st.floats(-3.0, 3.0), st.floats(-720.0, 720.0)),

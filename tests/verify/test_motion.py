@@ -16,8 +16,12 @@ from tests.verify.plan_builder import make_plan, robot
 
 moves = st.one_of(
     st.tuples(st.just("move"), st.floats(-1.5, 1.5).filter(lambda d: abs(d) > 0.05), st.floats(0.2, 1.0)),
-    st.tuples(st.sampled_from(["circleLeft", "circleRight"]), st.floats(0.25, 1.0), st.floats(10.0, 360.0),
-              st.floats(0.2, 1.0)),
+    st.tuples(
+        st.sampled_from(["circleLeft", "circleRight"]),
+        st.floats(0.25, 1.0),
+        st.floats(10.0, 360.0),
+        st.floats(0.2, 1.0),
+    ),
     st.tuples(st.just("wait"), st.floats(0.0, 1.5)),
 )
 
@@ -94,11 +98,11 @@ def test_rectangle_distances_and_extents_equal_the_array_forms() -> None:
     rng = np.random.default_rng(7)
     n = 4000
     # Random poses, and axis-aligned ones on a coarse lattice (exact touches, zero components).
-    x = np.concatenate([rng.uniform(-1, 1, n), rng.integers(-3, 3, n) * 0.05])
-    y = np.concatenate([rng.uniform(-1, 1, n), rng.integers(-3, 3, n) * 0.05])
+    x: FloatArray = np.concatenate([rng.uniform(-1, 1, n), rng.integers(-3, 3, n) * 0.05])
+    y: FloatArray = np.concatenate([rng.uniform(-1, 1, n), rng.integers(-3, 3, n) * 0.05])
     h = np.concatenate([rng.uniform(-400, 400, n), rng.choice([0.0, 90.0, 180.0, 270.0, -90.0], n)])
-    x2 = np.concatenate([x[:n] + rng.uniform(-0.5, 0.5, n), rng.integers(-3, 3, n) * 0.05])
-    y2 = np.concatenate([y[:n] + rng.uniform(-0.5, 0.5, n), rng.integers(-3, 3, n) * 0.05])
+    x2: FloatArray = np.concatenate([x[:n] + rng.uniform(-0.5, 0.5, n), rng.integers(-3, 3, n) * 0.05])
+    y2: FloatArray = np.concatenate([y[:n] + rng.uniform(-0.5, 0.5, n), rng.integers(-3, 3, n) * 0.05])
     h2 = np.concatenate([rng.uniform(-400, 400, n), rng.choice([0.0, 90.0, 180.0], n)])
     for rtype in (EV3, HUMAN):
         for clearance in (0.0, 0.05):
