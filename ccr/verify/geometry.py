@@ -311,10 +311,10 @@ class _Gather:
     """Arguments to evaluate per robot, concatenated into one call per robot and split back."""
 
     def __init__(self) -> None:
-        self.parts: dict[int, list[tuple[FloatArray, ...]]] = defaultdict(list)
+        self.parts: dict[int, list[tuple[npt.NDArray[Any], ...]]] = defaultdict(list)
         self.results: dict[int, list[FloatArray]] = {}
 
-    def add(self, robot: int, *arrays: FloatArray) -> tuple[int, int]:
+    def add(self, robot: int, *arrays: npt.NDArray[Any]) -> tuple[int, int]:
         """Ask for ``robot`` at ``arrays`` (equally long); the handle finds the answer in :meth:`get`."""
         self.parts[robot].append(arrays)
         return robot, len(self.parts[robot]) - 1
@@ -339,9 +339,10 @@ def _split(values: FloatArray, parts: Sequence[FloatArray]) -> list[FloatArray]:
 def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
     """Per problem: its sample times, exact values there and the motion bounds between them."""
     out: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-    ca: list[FloatArray] = []
-    cb: list[FloatArray] = []
-    slots: list[int] = []
+    # The corners of every candidate range, one footprint evaluation per robot (elementwise,
+    # so the same values as the whole grid's corners sliced).
+    corners = _Gather()
+    asks: list[tuple[int, tuple[int, int], tuple[int, int] | None]] = []
     for i, pb in enumerate(problems):
         m = ctx.motions[pb.robot]
         sl = slice(pb.s0, pb.s1 + 1)
@@ -355,21 +356,25 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
             f = _extent_margin(extent, ctx.width, ctx.depth)
             out.append((m.grid[sl], f, m.delta[pb.s0 : pb.s1]))
             continue
-        c = m.corners_between(pb.s0, pb.s1)
+        samples = np.arange(pb.s0, pb.s1 + 1)
         if pb.kind == "pair":
             o = ctx.motions[pb.other]
-            ca.append(c)
-            cb.append(o.corners_between(pb.s0, pb.s1))
+            asks.append((i, corners.add(pb.robot, samples), corners.add(pb.other, samples)))
             delta = m.delta[pb.s0 : pb.s1] + o.delta[pb.s0 : pb.s1]
         else:
-            ca.append(c)
-            cb.append(np.broadcast_to(ctx.area_corners[pb.other], c.shape))
+            asks.append((i, corners.add(pb.robot, samples), None))
             delta = m.delta[pb.s0 : pb.s1]
-        slots.append(i)
         out.append((m.grid[sl], np.zeros(0), delta))
-    if slots:
+    if asks:
+        motions = ctx.motions
+        corners.run(lambda r, k: motions[r].corners_of(k))
+        ca = [corners.get(a) for _, a, _ in asks]
+        cb = [
+            corners.get(b) if b is not None else np.broadcast_to(ctx.area_corners[problems[i].other], c.shape)
+            for (i, _, b), c in zip(asks, ca, strict=True)
+        ]
         dist = rect_signed_distance(np.concatenate(ca), np.concatenate(cb))
-        for i, f in zip(slots, _split(dist, ca), strict=True):
+        for (i, _, _), f in zip(asks, _split(dist, ca), strict=True):
             t, _, delta = out[i]
             out[i] = (t, f, delta)
     return out

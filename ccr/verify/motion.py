@@ -95,7 +95,7 @@ class RobotMotion:
             x, y, h = st.x, st.y, st.heading
         self.x, self.y, self.heading = x, y, h
         # The footprint's bounding box at every sample (what the broad phase and the stage edges
-        # need); the corners themselves only where asked (:meth:`corners_between`).
+        # need); the corners themselves only where asked (:meth:`corners_of`).
         self.extent = footprint_extent(self.rtype, x, y, h)
         # The bound between consecutive samples, from one evaluation of the distance travelled.
         arc = self.arc_at(grid)
@@ -106,10 +106,9 @@ class RobotMotion:
         """Footprint corners (samples, 4, 2) at every sample of the grid."""
         return footprint_corners(self.rtype, self.x, self.y, self.heading)
 
-    def corners_between(self, s0: int, s1: int) -> FloatArray:
-        """``corners[s0 : s1 + 1]``, computed for those samples only (elementwise, so equal)."""
-        sl = slice(s0, s1 + 1)
-        return footprint_corners(self.rtype, self.x[sl], self.y[sl], self.heading[sl])
+    def corners_of(self, samples: npt.NDArray[np.intp]) -> FloatArray:
+        """``corners[samples]``, computed for those samples only (elementwise, so equal)."""
+        return footprint_corners(self.rtype, self.x[samples], self.y[samples], self.heading[samples])
 
     def state(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Exact (x, y, heading) at ``times``: ``state_at``, bit for bit, in one numpy pass over
