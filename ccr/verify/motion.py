@@ -182,19 +182,17 @@ class _ProfileTable:
         self.t = np.concatenate([t for t, _ in tables]) if tables else np.zeros(0)
         self.s = np.concatenate([s for _, s in tables]) if tables else np.zeros(0)
         self.duration = np.array([p.duration for p in profiles], dtype=np.float64)
-        # Each segment's knots shifted into a range of their own, so that one searchsorted finds
-        # every query's knot up to rounding (corrected exactly in :meth:`progress`).
-        span = 2.0 ** math.ceil(math.log2(float(self.duration.max(initial=0.0)) + 2.0))
-        self._span = span
-        owner = np.repeat(np.arange(sizes.size), sizes)
-        self._key = self.t + owner * span
+        # Profiles are tabulated at (nearly) uniform steps: the knot a time falls in is first
+        # guessed from its fraction of the duration, then corrected exactly in :meth:`progress`.
+        steps = (sizes - 1).astype(np.float64)
+        self._per_second = np.divide(steps, self.duration, out=np.zeros_like(steps), where=self.duration > 0.0)
 
     def progress(self, seg: npt.NDArray[np.intp], t: FloatArray) -> FloatArray:
         """``profiles[seg[i]].at(t[i])[0]`` for every ``i``."""
         tc = np.clip(t, 0.0, self.duration[seg])
         first, last = self.first[seg], self.last[seg]
-        j = np.searchsorted(self._key, (tc + 0.0) + seg * self._span, side="right") - 1
-        j = np.clip(j, first, last)
+        guess = np.clip(np.nan_to_num(np.floor(tc * self._per_second[seg])), 0.0, (last - first).astype(np.float64))
+        j = first + guess.astype(np.intp)
         tab_t, tab_s = self.t, self.s
         while True:
             up = (j < last) & (tab_t[np.minimum(j + 1, last)] <= tc)
