@@ -23,6 +23,7 @@ FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
     "footprint_corners",
+    "footprint_extent",
     "footprint_radius",
     "rect_separation",
     "rect_signed_distance",
@@ -63,9 +64,48 @@ def footprint_corners(
     cy = y + fp.offset * fy
     along = _ALONG[None, :] * half_l
     across = _ACROSS[None, :] * half_w
-    px = cx[:, None] + along * fx[:, None] + across * rx[:, None]
-    py = cy[:, None] + along * fy[:, None] + across * ry[:, None]
-    return np.stack([px, py], axis=-1)
+    out: FloatArray = np.empty((cx.shape[0], 4, 2))
+    # Written into the result in place (a stack would copy every corner once more); the same
+    # products and sums in the same order: (centre + along * forward) + across * right.
+    px, py = out[:, :, 0], out[:, :, 1]
+    np.multiply(along, fx[:, None], out=px)
+    np.add(cx[:, None], px, out=px)
+    px += across * rx[:, None]
+    np.multiply(along, fy[:, None], out=py)
+    np.add(cy[:, None], py, out=py)
+    py += across * ry[:, None]
+    return out
+
+
+def footprint_extent(
+    rtype: RobotType,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    clearance: float = 0.0,
+) -> FloatArray:
+    """The axis-aligned extent (xmin, ymin, xmax, ymax) of each pose's footprint, shape (n, 4):
+    exactly the minima and maxima of :func:`footprint_corners`' coordinates, without them.
+
+    A corner's x is ``(cx + a * fx) + b * rx`` with ``a = +-half_l`` and ``b = +-half_w``;
+    rounding is monotone in each addend, so the smallest is the corner taking ``-|half_l fx|``
+    and ``-|half_w rx|`` (likewise for y and for the largest), computed here directly.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    y = np.atleast_1d(np.asarray(y, dtype=np.float64))
+    fx, fy, rx, ry = _axes(np.atleast_1d(heading))
+    fp = rtype.footprint
+    half_l = fp.length / 2.0 + clearance
+    half_w = fp.width / 2.0 + clearance
+    cx = x + fp.offset * fx
+    cy = y + fp.offset * fy
+    out: FloatArray = np.empty((cx.shape[0], 4))
+    for axis, (centre, f, r) in enumerate(((cx, fx, rx), (cy, fy, ry))):
+        reach_l = np.abs(half_l * f)
+        reach_w = np.abs(half_w * r)
+        out[:, axis] = (centre - reach_l) - reach_w
+        out[:, axis + 2] = (centre + reach_l) + reach_w
+    return out
 
 
 def footprint_radius(rtype: RobotType, clearance: float = 0.0) -> float:
@@ -78,15 +118,12 @@ def footprint_radius(rtype: RobotType, clearance: float = 0.0) -> float:
     return math.hypot(abs(fp.offset) + fp.length / 2.0 + clearance, fp.width / 2.0 + clearance)
 
 
-def _edge_normals(corners: FloatArray) -> FloatArray:
-    """The two distinct unit edge normals of each rectangle, shape (n, 2, 2)."""
-    e0 = corners[:, 1] - corners[:, 0]
-    e1 = corners[:, 2] - corners[:, 1]
-    n0 = np.stack([-e0[:, 1], e0[:, 0]], -1)
-    n1 = np.stack([-e1[:, 1], e1[:, 0]], -1)
-    normals = np.stack([n0, n1], 1)
-    norm = np.linalg.norm(normals, axis=-1, keepdims=True)
-    return normals / np.where(norm > 0.0, norm, 1.0)
+def _fold(op: np.ufunc, values: list[FloatArray]) -> FloatArray:
+    """``op`` over ``values`` from the first to the last, as ``op.reduce`` takes them."""
+    out = values[0]
+    for v in values[1:]:
+        out = op(out, v)
+    return out
 
 
 def rect_separation(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
@@ -99,29 +136,53 @@ def rect_separation(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
     depth (the shortest translation that separates them; for convex polygons it is attained on
     an edge normal).
     """
-    axes = np.concatenate([_edge_normals(corners_a), _edge_normals(corners_b)], axis=1)
-    # Projections written out per coordinate (the same products and sums as a dot product,
-    # without einsum's set-up on every call).
-    ax, ay = axes[:, :, None, 0], axes[:, :, None, 1]
-    pa = ax * corners_a[:, None, :, 0] + ay * corners_a[:, None, :, 1]
-    pb = ax * corners_b[:, None, :, 0] + ay * corners_b[:, None, :, 1]
-    gap = np.maximum(pb.min(-1) - pa.max(-1), pa.min(-1) - pb.max(-1))
-    out: FloatArray = gap.max(axis=1)
+    # Written out per column: one normal and one corner coordinate at a time over all pairs
+    # (reductions over axes of length 4 cost many times the arithmetic).  The same products,
+    # sums and quotients as the (n, 4, 4) form -- a dot product ``nx * x + ny * y`` per corner,
+    # ``sqrt(nx * nx + ny * ny)`` per normal -- and the minima and maxima taken corner after
+    # corner and axis after axis in index order, as a reduction does, so the result is the same
+    # to the last bit (``tests/verify/test_geometry.py`` checks it against the array form).
+    ax = [corners_a[:, c, 0] for c in range(4)]
+    ay = [corners_a[:, c, 1] for c in range(4)]
+    bx = [corners_b[:, c, 0] for c in range(4)]
+    by = [corners_b[:, c, 1] for c in range(4)]
+    best: FloatArray | None = None
+    for xs, ys in ((ax, ay), (bx, by)):
+        for i in (0, 1):
+            ex, ey = xs[i + 1] - xs[i], ys[i + 1] - ys[i]
+            nx, ny = -ey, ex
+            norm = np.sqrt(nx * nx + ny * ny)
+            scale = np.where(norm > 0.0, norm, 1.0)
+            nx, ny = nx / scale, ny / scale
+            pa = [nx * ax[c] + ny * ay[c] for c in range(4)]
+            pb = [nx * bx[c] + ny * by[c] for c in range(4)]
+            low_a, high_a = _fold(np.minimum, pa), _fold(np.maximum, pa)
+            low_b, high_b = _fold(np.minimum, pb), _fold(np.maximum, pb)
+            gap = np.maximum(low_b - high_a, low_a - high_b)
+            best = gap if best is None else np.maximum(best, gap)
+    assert best is not None
+    out: FloatArray = best
     return out
 
 
-def _point_segment_distance(points: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
-    """Distances from points to segments ab, broadcasting over leading axes (last axis = 2)."""
-    px, py = points[..., 0], points[..., 1]
-    ax, ay = a[..., 0], a[..., 1]
-    abx, aby = b[..., 0] - ax, b[..., 1] - ay
-    denom = abx * abx + aby * aby
-    t = ((px - ax) * abx + (py - ay) * aby) / np.where(denom > 0.0, denom, 1.0)
-    t = np.clip(t, 0.0, 1.0)
-    dx = px - (ax + t * abx)
-    dy = py - (ay + t * aby)
-    out: FloatArray = np.sqrt(dx * dx + dy * dy)
-    return out
+def _vertex_edge_distance(points: FloatArray, polygon: FloatArray) -> FloatArray:
+    """Per row, the smallest distance from the 4 corners of ``points`` (n, 4, 2) to the 4 edges
+    of ``polygon`` (n, 4, 2), one corner and one edge at a time over all rows."""
+    best: FloatArray | None = None
+    for j in range(4):
+        ax, ay = polygon[:, j, 0], polygon[:, j, 1]
+        abx, aby = polygon[:, (j + 1) % 4, 0] - ax, polygon[:, (j + 1) % 4, 1] - ay
+        denom = abx * abx + aby * aby
+        denom = np.where(denom > 0.0, denom, 1.0)
+        for i in range(4):
+            px, py = points[:, i, 0], points[:, i, 1]
+            t = np.clip(((px - ax) * abx + (py - ay) * aby) / denom, 0.0, 1.0)
+            dx = px - (ax + t * abx)
+            dy = py - (ay + t * aby)
+            d = np.sqrt(dx * dx + dy * dy)
+            best = d if best is None else np.minimum(best, d)
+    assert best is not None
+    return best
 
 
 def rect_signed_distance(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
@@ -131,15 +192,15 @@ def rect_signed_distance(corners_a: FloatArray, corners_b: FloatArray) -> FloatA
     overlap, and minus the value is the penetration depth (as :func:`rect_separation`).
     """
     sep = rect_separation(corners_a, corners_b)
-    # Disjoint convex polygons: the closest pair involves a vertex of one and an edge of the other.
-    a_next = np.roll(corners_a, -1, axis=1)
-    b_next = np.roll(corners_b, -1, axis=1)
-    d_ab = _point_segment_distance(
-        corners_a[:, :, None, :], corners_b[:, None, :, :], b_next[:, None, :, :]
-    )
-    d_ba = _point_segment_distance(
-        corners_b[:, :, None, :], corners_a[:, None, :, :], a_next[:, None, :, :]
-    )
-    dist = np.minimum(d_ab.min(axis=(1, 2)), d_ba.min(axis=(1, 2)))
-    out: FloatArray = np.where(sep > 0.0, dist, sep)
+    # Only the disjoint pairs need the Euclidean distance (row by row, so computing it for a
+    # subset gives the same values); overlapping ones keep their separation.
+    apart = np.flatnonzero(sep > 0.0)
+    out: FloatArray = sep.copy()
+    if apart.size == 0:
+        return out
+    ca, cb = corners_a[apart], corners_b[apart]
+    # Disjoint convex polygons: the closest pair involves a vertex of one and an edge of the
+    # other.  Distances are never negative zeros, so their minimum is the same in any order.
+    dist = np.minimum(_vertex_edge_distance(ca, cb), _vertex_edge_distance(cb, ca))
+    out[apart] = dist
     return out

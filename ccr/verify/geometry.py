@@ -45,7 +45,7 @@ from ccr.diagnostics import Diagnostic, SrcLoc, error, warning
 from ccr.ir import ForbiddenArea
 from ccr.schedule import Plan, RobotPlan
 from ccr.verify.episodes import Episode, Query, Search, search_episodes
-from ccr.verify.footprint import FloatArray, footprint_corners, rect_signed_distance
+from ccr.verify.footprint import FloatArray, footprint_extent, rect_signed_distance
 from ccr.verify.motion import RobotMotion, plan_grid
 
 __all__ = ["BLOCK_SAMPLES", "SLICE_BLOCKS", "check_geometry"]
@@ -64,11 +64,9 @@ BlockMap = dict[tuple[int, int], list[int]]
 
 def _block_boxes(motion: RobotMotion, block: int, grow: float) -> FloatArray:
     """Per block: (xmin, ymin, xmax, ymax) of the swept footprint, grown by ``grow`` (m)."""
-    c = motion.corners
-    n = c.shape[0]
-    # The four corners one by one: a reduction over a length-4 axis is many times slower.
-    lo = np.minimum(np.minimum(c[:, 0], c[:, 1]), np.minimum(c[:, 2], c[:, 3]))
-    hi = np.maximum(np.maximum(c[:, 0], c[:, 1]), np.maximum(c[:, 2], c[:, 3]))
+    e = motion.extent
+    n = e.shape[0]
+    lo, hi = e[:, :2], e[:, 2:]
     starts = np.arange(0, max(n - 1, 1), block)
     nxt = np.minimum(starts + block, n - 1)
     bmin = np.minimum(np.minimum.reduceat(lo, starts, axis=0), lo[nxt])
@@ -191,6 +189,16 @@ def _edge_margin(corners: FloatArray, width: float, depth: float) -> FloatArray:
     return out
 
 
+def _extent_margin(extent: FloatArray, width: float, depth: float) -> FloatArray:
+    """:func:`_edge_margin` from the footprints' extents (n, 4), equal to it: each term is
+    monotone in the corner coordinate, so its minimum over the corners is at the extreme one."""
+    m: FloatArray = np.minimum(
+        np.minimum(extent[:, 0] + width / 2.0, width / 2.0 - extent[:, 2]),
+        np.minimum(extent[:, 1], depth - extent[:, 3]),
+    )
+    return m
+
+
 def _overlap(a: FloatArray, b: FloatArray) -> npt.NDArray[np.bool_]:
     """Whether boxes (xmin, ymin, xmax, ymax) overlap or touch, row by row (as fcl decides it)."""
     out: npt.NDArray[np.bool_] = (
@@ -303,10 +311,10 @@ class _Gather:
     """Arguments to evaluate per robot, concatenated into one call per robot and split back."""
 
     def __init__(self) -> None:
-        self.parts: dict[int, list[tuple[FloatArray, ...]]] = defaultdict(list)
+        self.parts: dict[int, list[tuple[npt.NDArray[Any], ...]]] = defaultdict(list)
         self.results: dict[int, list[FloatArray]] = {}
 
-    def add(self, robot: int, *arrays: FloatArray) -> tuple[int, int]:
+    def add(self, robot: int, *arrays: npt.NDArray[Any]) -> tuple[int, int]:
         """Ask for ``robot`` at ``arrays`` (equally long); the handle finds the answer in :meth:`get`."""
         self.parts[robot].append(arrays)
         return robot, len(self.parts[robot]) - 1
@@ -331,37 +339,42 @@ def _split(values: FloatArray, parts: Sequence[FloatArray]) -> list[FloatArray]:
 def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
     """Per problem: its sample times, exact values there and the motion bounds between them."""
     out: list[tuple[FloatArray, FloatArray, FloatArray]] = []
-    ca: list[FloatArray] = []
-    cb: list[FloatArray] = []
-    slots: list[int] = []
+    # The corners of every candidate range, one footprint evaluation per robot (elementwise,
+    # so the same values as the whole grid's corners sliced).
+    corners = _Gather()
+    asks: list[tuple[int, tuple[int, int], tuple[int, int] | None]] = []
     for i, pb in enumerate(problems):
         m = ctx.motions[pb.robot]
         sl = slice(pb.s0, pb.s1 + 1)
         if pb.kind == "edge":
             # Without a clearance the inflated footprint is the footprint the motion holds.
-            inflated = (
-                m.corners[sl]
+            extent = (
+                m.extent[sl]
                 if ctx.clearance == 0.0
-                else footprint_corners(m.rtype, m.x[sl], m.y[sl], m.heading[sl], ctx.clearance)
+                else footprint_extent(m.rtype, m.x[sl], m.y[sl], m.heading[sl], ctx.clearance)
             )
-            f = _edge_margin(inflated, ctx.width, ctx.depth)
+            f = _extent_margin(extent, ctx.width, ctx.depth)
             out.append((m.grid[sl], f, m.delta[pb.s0 : pb.s1]))
             continue
-        c = m.corners[sl]
+        samples = np.arange(pb.s0, pb.s1 + 1)
         if pb.kind == "pair":
             o = ctx.motions[pb.other]
-            ca.append(c)
-            cb.append(o.corners[sl])
+            asks.append((i, corners.add(pb.robot, samples), corners.add(pb.other, samples)))
             delta = m.delta[pb.s0 : pb.s1] + o.delta[pb.s0 : pb.s1]
         else:
-            ca.append(c)
-            cb.append(np.broadcast_to(ctx.area_corners[pb.other], c.shape))
+            asks.append((i, corners.add(pb.robot, samples), None))
             delta = m.delta[pb.s0 : pb.s1]
-        slots.append(i)
         out.append((m.grid[sl], np.zeros(0), delta))
-    if slots:
+    if asks:
+        motions = ctx.motions
+        corners.run(lambda r, k: motions[r].corners_of(k))
+        ca = [corners.get(a) for _, a, _ in asks]
+        cb = [
+            corners.get(b) if b is not None else np.broadcast_to(ctx.area_corners[problems[i].other], c.shape)
+            for (i, _, b), c in zip(asks, ca, strict=True)
+        ]
         dist = rect_signed_distance(np.concatenate(ca), np.concatenate(cb))
-        for i, f in zip(slots, _split(dist, ca), strict=True):
+        for (i, _, _), f in zip(asks, _split(dist, ca), strict=True):
             t, _, delta = out[i]
             out[i] = (t, f, delta)
     return out
