@@ -185,13 +185,17 @@ class _ProfileTable:
         # Profiles are tabulated at (nearly) uniform steps: the knot a time falls in is first
         # guessed from its fraction of the duration, then corrected exactly in :meth:`progress`.
         steps = (sizes - 1).astype(np.float64)
-        self._per_second = np.divide(steps, self.duration, out=np.zeros_like(steps), where=self.duration > 0.0)
+        # A subnormal duration overflows to inf here; the guess is only a starting knot (clipped,
+        # then corrected exactly), so an infinite rate is harmless.
+        with np.errstate(over="ignore"):
+            self._per_second = np.divide(steps, self.duration, out=np.zeros_like(steps), where=self.duration > 0.0)
 
     def progress(self, seg: npt.NDArray[np.intp], t: FloatArray) -> FloatArray:
         """``profiles[seg[i]].at(t[i])[0]`` for every ``i``."""
         tc = np.clip(t, 0.0, self.duration[seg])
         first, last = self.first[seg], self.last[seg]
-        guess = np.clip(np.nan_to_num(np.floor(tc * self._per_second[seg])), 0.0, (last - first).astype(np.float64))
+        with np.errstate(invalid="ignore", over="ignore"):  # 0 * inf and inf: see __init__
+            guess = np.clip(np.nan_to_num(np.floor(tc * self._per_second[seg])), 0.0, (last - first).astype(np.float64))
         j = first + guess.astype(np.intp)
         tab_t, tab_s = self.t, self.s
         while True:
