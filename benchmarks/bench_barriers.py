@@ -92,7 +92,7 @@ def _timed_verify(plan: Plan, analyze: Callable[..., Any]) -> tuple[Report, floa
             inside[0] += time.process_time() - t0
 
     saved = timing_package.analyze_timing
-    timing_package.analyze_timing = timed  # type: ignore[assignment]
+    timing_package.analyze_timing = timed
     try:
         t0 = time.process_time()
         report = verify(plan)
