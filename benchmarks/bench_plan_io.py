@@ -135,13 +135,13 @@ print(json.dumps({"code": code, "parent_mb": hwm / 1024, "worker_mb": worker.ru_
 
 
 def short_show(robots: int, per_robot: int) -> str:
-    """``robots`` robots in lanes 1 m apart, each ``per_robot`` moves of 1 cm alternating
+    """``robots`` robots in lanes 1 m apart across the stage, each ``per_robot`` moves of 1 cm alternating
     forwards and backwards, a full barrier every 20 instructions (as ``generate_show``)."""
     lines = ["from ccr import *", f"scene(width={robots + 1}, depth=5)"]
     for i in range(robots):
         lines += [
             f"r{i} = robot('R{i}', color({40 + 25 * i % 200}, 100, 120))",
-            f"initialPose(r{i}, {i + 1}, 2.5, north)",
+            f"initialPose(r{i}, {i + 1 - (robots + 1) / 2:g}, 2.5, north)",  # the stage is centred on x = 0
         ]
     for k in range(per_robot):
         kind = "move" if k % 2 == 0 else "moveBacking"

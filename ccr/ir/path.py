@@ -168,6 +168,18 @@ def _integrate_piece(
     return x0 + g * (cx[cell] + rx), y0 + g * (cy[cell] + ry), h
 
 
+def _clip_like_sample(s: FloatArray, length: FloatArray) -> FloatArray:
+    """``s`` clipped to ``[0, length[i]]`` exactly as :meth:`Path.sample`'s ``np.clip`` with scalar
+    bounds does: a value inside (``-0.0`` included) is kept as it is.  ``np.clip`` with an array of
+    bounds turns ``-0.0`` into ``0.0``, which a signed zero downstream would show."""
+    out = s.copy()
+    below = s < 0.0
+    out[below] = 0.0
+    above = s > length
+    out[above] = length[above]
+    return out
+
+
 class PathTable:
     """Many paths flattened into arrays, evaluated together: ``pose(path, s)`` gives the pose of
     path ``path[i]`` at arc length ``s[i]`` for every ``i`` in one numpy pass.
@@ -212,6 +224,12 @@ class PathTable:
             dtype=np.float64,
         )
         self.still = np.array([p is None for p in pieces], dtype=bool)
+        self.piece_length = np.array([0.0 if p is None else p.length for p in pieces], dtype=np.float64)
+        self.k_end = np.array([0.0 if p is None else p.k_end for p in pieces], dtype=np.float64)
+        # What Path.sample reports along a path with no piece of positive length: its first
+        # piece's curvature and gear (or 0 and forwards for a path without pieces).
+        self.still_k = np.array([p.pieces[0].k_start if p.pieces else 0.0 for p in self.paths], dtype=np.float64)
+        self.still_gear = np.array([float(p.pieces[0].gear) if p.pieces else 1.0 for p in self.paths], dtype=np.float64)
         # Start pose of every piece, chained piece by piece as Path.sample does, all paths at once.
         self.x0 = np.empty(n)
         self.y0 = np.empty(n)
@@ -257,7 +275,30 @@ class PathTable:
     def pose(self, path: npt.NDArray[np.intp], s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(x, y, heading in compass degrees) of path ``path[i]`` at arc length ``s[i]`` (clipped
         to the path), equal to ``Path.sample`` of that path."""
-        s = np.clip(np.asarray(s, dtype=np.float64), 0.0, self.length[path])
+        x, y, h, _ = self._pose_and_piece(path, s)
+        return x, y, h
+
+    def sample(self, path: npt.NDArray[np.intp], s: FloatArray) -> PathSample:
+        """``paths[path[i]].sample(s[i])`` for every ``i``, curvature and gear included, bit for
+        bit (the schedule samples a robot's whole show with one call instead of one per path)."""
+        clipped = _clip_like_sample(np.asarray(s, dtype=np.float64), self.length[path])
+        x, y, h, piece = self._pose_and_piece(path, clipped)
+        u = clipped - self.s0[piece]
+        k_start = self.k[piece]
+        # PathPiece.curvature_at's arithmetic, elementwise (it keeps the sign of a zero the same way).
+        with np.errstate(invalid="ignore", divide="ignore"):
+            curvature = k_start + (self.k_end[piece] - k_start) * (u / self.piece_length[piece])
+        gear = self.gear[piece].copy()
+        still = self.still[piece]
+        if still.any():
+            curvature[still] = self.still_k[path[still]]
+            gear[still] = self.still_gear[path[still]]
+        return PathSample(clipped, x, y, h, curvature, gear)
+
+    def _pose_and_piece(
+        self, path: npt.NDArray[np.intp], s: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, npt.NDArray[np.intp]]:
+        s = _clip_like_sample(np.asarray(s, dtype=np.float64), self.length[path])
         first = self.first[path]
         count = self.count[path]
         piece = first.copy()
@@ -268,7 +309,7 @@ class PathTable:
             reached[later] = s[later] >= self.s0[first[later] + step]
             piece[reached] = first[reached] + step
         x, y, h = self._integrate(piece, s - self.s0[piece])
-        return x, y, np.degrees(h)
+        return x, y, np.degrees(h), piece
 
     def end_poses(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Every path's :meth:`Path.end_pose` as arrays (x, y, heading degrees)."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from ccr.diagnostics import Diagnostic, SrcLoc
 from ccr.fileio import write_atomic_chunks
@@ -22,6 +23,8 @@ from ccr.ir import (
     Barrier,
     FloatArray,
     Motion,
+    Path,
+    PathTable,
     Pose,
     PoseSpec,
     RobotDecl,
@@ -352,6 +355,14 @@ def evaluate_robot(
         owner = np.searchsorted(starts, times, side="right") - 1
         order = np.argsort(owner, kind="stable")
         bounds = np.searchsorted(owner[order], np.arange(len(segments) + 1))
+        # The paths are sampled together at the end (one PathTable call per robot, equal to
+        # each path's own sample bit for bit): one Path.sample per segment cost most of a warm
+        # recompile in Python overhead.
+        paths: list[Path] = []
+        picked: list[npt.NDArray[np.intp]] = []
+        arc: list[FloatArray] = []
+        speed: list[FloatArray] = []
+        resting: list[npt.NDArray[np.bool_]] = []
         for i, ps in enumerate(segments):
             sel = order[bounds[i] : bounds[i + 1]]
             if sel.size == 0:
@@ -363,10 +374,18 @@ def evaluate_robot(
                 x[sel], y[sel], h[sel] = end.x, end.y, end.heading
                 continue
             s_at, sdot = motion.profile.at(local)
-            smp = motion.path.sample(s_at)
+            paths.append(motion.path)
+            picked.append(sel)
+            arc.append(s_at)
+            speed.append(sdot)
+            resting.append(local > motion.profile.duration)  # waiting past its end: at rest
+        if paths:
+            sel = np.concatenate(picked)
+            which = np.repeat(np.arange(len(paths), dtype=np.intp), [p.size for p in picked])
+            smp = PathTable(paths).sample(which, np.concatenate(arc))
             x[sel], y[sel], h[sel] = smp.x, smp.y, smp.heading
-            signed = sdot * smp.gear
-            signed[local > motion.profile.duration] = 0.0
+            signed = np.concatenate(speed) * smp.gear
+            signed[np.concatenate(resting)] = 0.0
             v[sel] = signed
             k[sel] = smp.curvature
     rtype = decl.type

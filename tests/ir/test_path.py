@@ -47,12 +47,16 @@ def test_the_table_evaluates_every_path_bit_for_bit_as_sample(paths: list[Path],
     idx = np.array(which, dtype=np.intp)[list(order)]
     arc_length = np.array(s)[list(order)]
     x, y, h = table.pose(idx, arc_length)
+    together = table.sample(idx, arc_length)
     for i, p in enumerate(paths):
         mine = idx == i
         smp = p.sample(arc_length[mine])
         assert np.array_equal(_bits(x[mine]), _bits(smp.x))
         assert np.array_equal(_bits(y[mine]), _bits(smp.y))
         assert np.array_equal(_bits(h[mine]), _bits(smp.heading))
+        # The schedule's samples: every field, signed zeros included.
+        for field in ("s", "x", "y", "heading", "curvature", "gear"):
+            assert np.array_equal(_bits(getattr(together, field)[mine]), _bits(getattr(smp, field))), field
     ex, ey, eh = table.end_poses()
     for i, p in enumerate(paths):
         end = p.end_pose()
