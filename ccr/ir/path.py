@@ -172,7 +172,7 @@ def _clip_like_sample(s: FloatArray, length: FloatArray) -> FloatArray:
     """``s`` clipped to ``[0, length[i]]`` exactly as :meth:`Path.sample`'s ``np.clip`` with scalar
     bounds does: a value inside (``-0.0`` included) is kept as it is.  ``np.clip`` with an array of
     bounds turns ``-0.0`` into ``0.0``, which a signed zero downstream would show."""
-    out = s.copy()
+    out: FloatArray = np.array(s, dtype=np.float64, copy=True)
     below = s < 0.0
     out[below] = 0.0
     above = s > length
