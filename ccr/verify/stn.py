@@ -780,6 +780,22 @@ class TimingNetwork:
             return _UNDECIDED
         events = [(a, p1), (b, q1), (a, p2), (b, q2)]
         start, origin = self._origin(events)
+        if local and self._barrier_free(a, start[a], max(p1, p2)) and self._barrier_free(b, start[b], max(q1, q2)):
+            # Both intervals lie in the stretch that starts at the origin: the question's past is
+            # the origin and the four events, so x = y = the origin, t_y - t_x is 0 (the range
+            # ``_gap_pair`` finds for x = y, its low end negated: -0.0) and every timing,
+            # the two extreme ones first, attains it.  No graph to build: most questions of the
+            # near-miss search and of the drift bisection are such (a show whose barriers are
+            # all-robot ``synchronize()``s asks nothing else).
+            return self._decide_on_gap(
+                a, span_a, b, span_b, origin,
+                (_interp(self._plo[a], p1) - _interp(self._plo[a], start[a]),
+                 _interp(self._phi[a], p1) - _interp(self._phi[a], start[a])),
+                (_interp(self._plo[b], q1) - _interp(self._plo[b], start[b]),
+                 _interp(self._phi[b], q1) - _interp(self._phi[b], start[b])),
+                lambda: (-0.0, 0.0),
+                lambda lo, hi: (0.0, 0.0, 0.0) if lo <= 0.0 <= hi else None,
+            )
         if local:
             g, nodes = self._precedence_graph(events, start, self._needed(events, start))
         else:
@@ -791,17 +807,48 @@ class TimingNetwork:
         anc = g.anc
         if (xb is not None and (xb == ya or anc[ya, xb])) or (yb is not None and (yb == xa or anc[xa, yb])):
             return _UNDECIDED  # one interval's start waits for the other's robot
+        pairs: list[_GapPair] = []
+
+        def gap_range() -> tuple[float, float]:
+            pairs.append(_gap_pair(g, xa, ya) if local else self._gap_pair(origin, g, xa, ya))
+            return pairs[0].low, pairs[0].high
+
+        return self._decide_on_gap(
+            a, span_a, b, span_b, origin, (lx, hx), (ly, hy), gap_range,
+            lambda lo, hi: self._gap_between(g, pairs[0], xa, ya, lo, hi),
+        )
+
+    def _barrier_free(self, r: str, lo: int, hi: float) -> bool:
+        """No barrier step of ``r`` in ``[lo, hi)``: nothing before position ``hi`` since ``lo``
+        waits for another robot (the test of :meth:`_needed`)."""
+        steps = self._bar_steps[r]
+        k = int(np.searchsorted(steps, lo))
+        return k == len(steps) or steps[k] >= hi
+
+    def _decide_on_gap(
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, origin: int | None,
+        band_a: tuple[float, float], band_b: tuple[float, float],
+        gap_range: Callable[[], tuple[float, float]],
+        gap_between: Callable[[float, float], tuple[float, float, float] | None],
+    ) -> Witness | Literal[_Verdict.UNDECIDED] | None:
+        """The end of :meth:`_overlap_from_gaps`: the decision from the range ``(low, high)`` of
+        ``t_y - t_x`` (``gap_range``, asked only when both intervals are long enough) and, for a
+        "yes", a timing ``(t_y - t_x, t_x, t_y)`` with a gap in ``[lo, hi]`` (``gap_between``).
+        ``band_a``, ``band_b``: the bands ``(lo, hi)`` from ``x`` to ``p1`` and ``y`` to ``q1``."""
+        (p1, p2), (q1, q2) = span_a, span_b
+        assert p2 is not None and q2 is not None
+        (lx, hx), (ly, hy) = band_a, band_b
         len_a = _interp(self._phi[a], p2) - _interp(self._phi[a], p1)
         len_b = _interp(self._phi[b], q2) - _interp(self._phi[b], q1)
         if len_a <= _GAP_MARGIN or len_b <= _GAP_MARGIN:
             return _UNDECIDED
-        pair = _gap_pair(g, xa, ya) if local else self._gap_pair(origin, g, xa, ya)
+        low, high = gap_range()
         lo_gap, hi_gap = -len_b - hy + lx, len_a - ly + hx
-        if pair.high <= lo_gap - _GAP_MARGIN or pair.low >= hi_gap + _GAP_MARGIN:
+        if high <= lo_gap - _GAP_MARGIN or low >= hi_gap + _GAP_MARGIN:
             return None
-        if pair.high < lo_gap + _GAP_MARGIN or pair.low > hi_gap - _GAP_MARGIN:
+        if high < lo_gap + _GAP_MARGIN or low > hi_gap - _GAP_MARGIN:
             return _UNDECIDED
-        found = self._gap_between(g, pair, xa, ya, lo_gap + _GAP_MARGIN, hi_gap - _GAP_MARGIN)
+        found = gap_between(lo_gap + _GAP_MARGIN, hi_gap - _GAP_MARGIN)
         if found is None:
             return _UNDECIDED
         gap, tx, ty = found

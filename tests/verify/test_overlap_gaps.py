@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+from unittest.mock import patch
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -97,3 +99,33 @@ def test_gaps_decide_yes_and_no_past_a_pairwise_barrier() -> None:
     net = TimingNetwork(chains, {0: ("A", "B")}, 0.05)
     assert net._overlap_from_gaps("A", (0, 1), "B", (1, 2)) is _UNDECIDED
     assert net._overlap_from_gaps("A", (0, 1), "B", (1, 2), local=True) is _UNDECIDED
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pairwise_networks(), st.data())
+def test_questions_in_the_origins_stretch_skip_the_graph_alike(net: TimingNetwork, data: st.DataObject) -> None:
+    """Two intervals in the stretch that starts at the origin are decided without a graph
+    (``_barrier_free``): the same answer, and the same witness to the bit, as on the graph of
+    the question's past that was built for them before."""
+    for _ in range(6):
+        a = data.draw(st.sampled_from(net.robots))
+        b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
+        sa, sb = _span(net, data, a), _span(net, data, b)
+        with patch.object(TimingNetwork, "_barrier_free", lambda *_: False):  # the graph, always
+            on_graph = net._overlap_from_gaps(a, sa, b, sb, local=True)
+        assert net._overlap_from_gaps(a, sa, b, sb, local=True) == on_graph, (a, sa, b, sb)
+
+
+def test_a_question_in_the_origins_stretch_builds_no_graph(monkeypatch: pytest.MonkeyPatch) -> None:
+    # After the all-robot barrier, A's (3, 4) and B's (2, 3) lie in the stretches that start at
+    # its release: decided ("yes" at 30 %, with a witness; "no" at 1 %) with no graph built.
+    chains = {"A": [Step(4.0), Step(barrier=0), Step(10.0), Step(1.0)], "B": [Step(3.0), Step(barrier=0), Step(11.5), Step(1.0)]}
+
+    def no_graph(*_: object) -> None:
+        raise AssertionError("a graph was built")
+
+    monkeypatch.setattr(TimingNetwork, "_precedence_graph", no_graph)
+    yes = TimingNetwork(chains, {0: ("A", "B")}, 0.3)._overlap_from_gaps("A", (3, 4), "B", (3, 4), local=True)
+    assert isinstance(yes, Witness)
+    assert yes.times[("A", 3)] < yes.times[("B", 4)] and yes.times[("B", 3)] < yes.times[("A", 4)]
+    assert TimingNetwork(chains, {0: ("A", "B")}, 0.01)._overlap_from_gaps("A", (3, 4), "B", (3, 4), local=True) is None

@@ -156,21 +156,27 @@ class HalvingBoxes:
             self._fixed: BoxCorners | None = box_corners(fixed)
             return
         self._fixed = None
-        intervals: list[tuple[float, float]] = []
-        todo = [(t0, t1)]
-        while todo:
-            x0, x1 = todo.pop()
-            intervals.append((x0, x1))
-            if x1 - x0 > resolution:
-                xm = 0.5 * (x0 + x1)
-                todo.extend(((x0, xm), (xm, x1)))
-        times = sorted({t for x0, x1 in intervals for t in (x0, 0.5 * (x0 + x1), x1)})
-        self._at = {t: i for i, t in enumerate(times)}
-        self._corners = m.corners_at(np.array(times), half_clear)
-        lefts = np.array([t for x0, x1 in intervals for t in (x0, 0.5 * (x0 + x1))])
-        rights = np.array([t for x0, x1 in intervals for t in (0.5 * (x0 + x1), x1)])
-        bounds = m.delta_between(lefts, rights)
-        self._margin = {iv: 0.5 * float(bounds[2 * k : 2 * k + 2].max()) for k, iv in enumerate(intervals)}
+        # The halving tree level by level, in arrays: the same midpoints ``0.5 * (x0 + x1)`` and
+        # the same stop ``x1 - x0 > resolution`` as the search's own floats, to the bit.
+        x0s, x1s = [np.array([t0])], [np.array([t1])]
+        while True:
+            split = x1s[-1] - x0s[-1] > resolution
+            if not split.any():
+                break
+            lo, hi = x0s[-1][split], x1s[-1][split]
+            mid = 0.5 * (lo + hi)
+            x0s.append(np.concatenate([lo, mid]))
+            x1s.append(np.concatenate([mid, hi]))
+        x0, x1 = np.concatenate(x0s), np.concatenate(x1s)
+        xm = 0.5 * (x0 + x1)
+        times = np.unique(np.concatenate([x0, xm, x1]))
+        self._at = dict(zip(times.tolist(), range(times.size), strict=True))
+        self._corners = m.corners_at(times, half_clear)
+        # Both halves' motion bounds at once; an interval's margin is half the larger.
+        bounds = m.delta_between(np.concatenate([x0, xm]), np.concatenate([xm, x1]))
+        n = x0.size
+        margins = 0.5 * np.maximum(bounds[:n], bounds[n:])
+        self._margin = dict(zip(zip(x0.tolist(), x1.tolist(), strict=True), margins.tolist(), strict=True))
         self._boxes: dict[tuple[float, float], BoxCorners] = {}
 
     def box(self, t0: float, t1: float) -> BoxCorners:
