@@ -42,6 +42,7 @@ robot, is decided exactly from two longest gaps of that graph
 
 from __future__ import annotations
 
+import bisect
 import copy
 import enum
 import itertools
@@ -308,6 +309,13 @@ class TimingNetwork:
         self.full_barriers: tuple[int, ...] = tuple(b for b in self.order if set(self.participants[b]) == everyone)
         self._bar_steps: dict[str, npt.NDArray[np.int64]] = {
             r: np.array([i for i, st in enumerate(c) if st.is_barrier], dtype=np.int64) for r, c in self.chains.items()
+        }
+        # The same as lists, and each robot's boundary after every all-robot barrier (rising along
+        # ``full_barriers``: every chain holds them in that order), for the questions that
+        # :meth:`_overlap_from_gaps` answers without a graph: a bisection, no numpy call.
+        self._bar_list: dict[str, list[int]] = {r: s.tolist() for r, s in self._bar_steps.items()}
+        self._full_after: dict[str, list[int]] = {
+            r: [self.barpos[b][r] + 1 for b in self.full_barriers] for r in self.robots
         }
         self.nominal_d: dict[str, FloatArray] = {
             r: np.array([0.0 if st.is_barrier else st.nominal for st in c], dtype=np.float64)
@@ -778,24 +786,29 @@ class TimingNetwork:
         (p1, p2), (q1, q2) = span_a, span_b
         if a == b or p2 is None or q2 is None:
             return _UNDECIDED
+        if local:
+            # The origin of ``_origin``: the latest all-robot barrier that both intervals follow.
+            full_a, full_b = self._full_after[a], self._full_after[b]
+            k = min(bisect.bisect_right(full_a, min(p1, p2)), bisect.bisect_right(full_b, min(q1, q2)))
+            at_a, at_b = (full_a[k - 1], full_b[k - 1]) if k else (0, 0)
+            if self._barrier_free(a, at_a, max(p1, p2)) and self._barrier_free(b, at_b, max(q1, q2)):
+                # Both intervals lie in the stretch that starts at the origin: the question's
+                # past is the origin and the four events, so x = y = the origin, t_y - t_x is 0
+                # (the range ``_gap_pair`` finds for x = y, its low end negated: -0.0) and every
+                # timing, the two extreme ones first, attains it.  No graph to build: most
+                # questions of the near-miss search and of the drift bisection are such (a show
+                # whose barriers are all-robot ``synchronize()``s asks nothing else).
+                return self._decide_on_gap(
+                    a, span_a, b, span_b, self.full_barriers[k - 1] if k else None,
+                    (_interp(self._plo[a], p1) - _interp(self._plo[a], at_a),
+                     _interp(self._phi[a], p1) - _interp(self._phi[a], at_a)),
+                    (_interp(self._plo[b], q1) - _interp(self._plo[b], at_b),
+                     _interp(self._phi[b], q1) - _interp(self._phi[b], at_b)),
+                    lambda: (-0.0, 0.0),
+                    lambda lo, hi: (0.0, 0.0, 0.0) if lo <= 0.0 <= hi else None,
+                )
         events = [(a, p1), (b, q1), (a, p2), (b, q2)]
         start, origin = self._origin(events)
-        if local and self._barrier_free(a, start[a], max(p1, p2)) and self._barrier_free(b, start[b], max(q1, q2)):
-            # Both intervals lie in the stretch that starts at the origin: the question's past is
-            # the origin and the four events, so x = y = the origin, t_y - t_x is 0 (the range
-            # ``_gap_pair`` finds for x = y, its low end negated: -0.0) and every timing,
-            # the two extreme ones first, attains it.  No graph to build: most questions of the
-            # near-miss search and of the drift bisection are such (a show whose barriers are
-            # all-robot ``synchronize()``s asks nothing else).
-            return self._decide_on_gap(
-                a, span_a, b, span_b, origin,
-                (_interp(self._plo[a], p1) - _interp(self._plo[a], start[a]),
-                 _interp(self._phi[a], p1) - _interp(self._phi[a], start[a])),
-                (_interp(self._plo[b], q1) - _interp(self._plo[b], start[b]),
-                 _interp(self._phi[b], q1) - _interp(self._phi[b], start[b])),
-                lambda: (-0.0, 0.0),
-                lambda lo, hi: (0.0, 0.0, 0.0) if lo <= 0.0 <= hi else None,
-            )
         if local:
             g, nodes = self._precedence_graph(events, start, self._needed(events, start))
         else:
@@ -821,8 +834,8 @@ class TimingNetwork:
     def _barrier_free(self, r: str, lo: int, hi: float) -> bool:
         """No barrier step of ``r`` in ``[lo, hi)``: nothing before position ``hi`` since ``lo``
         waits for another robot (the test of :meth:`_needed`)."""
-        steps = self._bar_steps[r]
-        k = int(np.searchsorted(steps, lo))
+        steps = self._bar_list[r]
+        k = bisect.bisect_left(steps, lo)
         return k == len(steps) or steps[k] >= hi
 
     def _decide_on_gap(

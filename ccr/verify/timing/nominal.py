@@ -172,8 +172,11 @@ class HalvingBoxes:
         times = np.unique(np.concatenate([x0, xm, x1]))
         self._at = dict(zip(times.tolist(), range(times.size), strict=True))
         self._corners = m.corners_at(times, half_clear)
-        # Both halves' motion bounds at once; an interval's margin is half the larger.
-        bounds = m.delta_between(np.concatenate([x0, xm]), np.concatenate([xm, x1]))
+        # Both halves' motion bounds at once (``delta_between``, from the distances travelled at
+        # the times already listed: one evaluation, elementwise); a margin is half the larger.
+        ta, tb = np.concatenate([x0, xm]), np.concatenate([xm, x1])
+        arc = m.arc_at(times)
+        bounds = m._bound(ta, tb, arc[np.searchsorted(times, ta)], arc[np.searchsorted(times, tb)])
         n = x0.size
         margins = 0.5 * np.maximum(bounds[:n], bounds[n:])
         self._margin = dict(zip(zip(x0.tolist(), x1.tolist(), strict=True), margins.tolist(), strict=True))
