@@ -541,20 +541,33 @@ class TimingNetwork:
         if prefilter:
             cheap = self._prefiltered(events, a, span_a, b, span_b)
         else:
+            # Yes or no for the candidate search, the near misses and the drift bisection.  With
+            # no barrier between the last all-robot one and the events (nearly every question
+            # of a show synchronized by all robots) the closed form is exact and costs a few
+            # look-ups; the gap decision would first build the question's precedence graph.
+            # Its witness differs from the gap decision's, but callers of this path keep none.
+            fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
+            if fast is not False:
+                return fast
             # A network of the drift bisection: the gap decision's bound table costs far less
             # than one search (its whole-show simulations are what the flag avoids).
             cheap = self._overlap_from_gaps(a, span_a, b, span_b, local=True)
+            if cheap is _UNDECIDED:
+                return self._overlap_by_search(a, span_a, b, span_b, closed_form=False)
         if cheap is not _UNDECIDED:
             return cheap
         return self._overlap_by_search(a, span_a, b, span_b)
 
-    def _overlap_by_search(self, a: str, span_a: PosSpan, b: str, span_b: PosSpan) -> Witness | None:
+    def _overlap_by_search(
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, closed_form: bool = True
+    ) -> Witness | None:
         """The exact answer without the shortcuts in front of it: the closed form when no barrier
         lies between, else the depth-first search on the distance graph (the reference the
-        shortcuts are tested against)."""
+        shortcuts are tested against).  ``closed_form=False``: the caller knows it does not
+        apply."""
         (p1, p2), (q1, q2) = span_a, span_b
         events = _events(a, span_a, b, span_b)
-        fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
+        fast = self._overlap_without_barriers(a, span_a, b, span_b, events) if closed_form else False
         if fast is None or isinstance(fast, Witness):
             return fast
         red = self._reduce(events)
