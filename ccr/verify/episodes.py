@@ -17,12 +17,13 @@ from typing import TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from ccr.verify.footprint import FloatArray, rect_signed_distance
+from ccr.verify.footprint import FloatArray, rect_separation, rect_signed_distance
 from ccr.verify.motion import RobotMotion
 
 __all__ = [
     "LENGTH_TOLERANCE",
     "Episode",
+    "PairTouch",
     "Query",
     "Search",
     "find_episodes",
@@ -294,3 +295,70 @@ def pair_touch(a: RobotMotion, b: RobotMotion, s0: int, s1: int, clearance: floa
     """``bool(pair_episodes(a, b, s0, s1, clearance))``, answered by :func:`has_episode`."""
     p = _pair_inputs(a, b, s0, s1)
     return has_episode(p.t, p.f, p.delta, p.dist_at, p.bound, clearance)
+
+
+#: Samples whose separations :class:`PairTouch` computes at once (a block on first use).
+_TOUCH_BLOCK = 128
+
+
+class PairTouch:
+    """:func:`pair_touch` of two robots on many windows of the same grid, answering most of them
+    from separations computed once per block of :data:`_TOUCH_BLOCK` samples.
+
+    The timing analysis asks whether two robots touch in the plan on thousands of short,
+    overlapping windows (a few samples each), most of them at a contact of the plan.  Each
+    :func:`pair_touch` call evaluated the exact distances on its window, some hundreds of array
+    operations on a handful of rows.  But a sample whose separating-axis gap is not positive is
+    a contact exactly when that gap is below the threshold (the exact distance *is* the gap
+    there, :func:`~ccr.verify.footprint.rect_signed_distance`), and the gaps are elementwise in
+    the samples, so a block's values are the window's to the last bit.  Only a window without
+    such a sample is searched as :func:`pair_touch` searches it, on the same inputs: every
+    answer is :func:`pair_touch`'s.
+    """
+
+    def __init__(self, a: RobotMotion, b: RobotMotion, clearance: float) -> None:
+        self.a, self.b = a, b
+        self.clearance = clearance
+        self._thr = clearance - _EPS
+        self._blocks: dict[int, BoolArray] = {}
+
+        def dist_at(times: FloatArray) -> FloatArray:
+            return rect_signed_distance(a.corners_at(times), b.corners_at(times))
+
+        def bound(ta: FloatArray, tb: FloatArray) -> FloatArray:
+            return a.delta_between(ta, tb) + b.delta_between(ta, tb)
+
+        self._dist_at, self._bound = dist_at, bound
+
+    def _block(self, k: int) -> BoolArray:
+        """Block ``k``'s samples at which the robots overlap deeper than the threshold."""
+        got = self._blocks.get(k)
+        if got is None:
+            sl = slice(k * _TOUCH_BLOCK, (k + 1) * _TOUCH_BLOCK)
+            sep = rect_separation(self.a.corners[sl], self.b.corners[sl])
+            got = self._blocks[k] = (sep <= 0.0) & (sep < self._thr)
+        return got
+
+    def _overlap_at_sample(self, s0: int, s1: int) -> bool:
+        """Whether a sample of ``s0..s1`` is a contact with a non-positive gap."""
+        k0, k1 = s0 // _TOUCH_BLOCK, s1 // _TOUCH_BLOCK
+        for k in range(k0, k1 + 1):
+            lo = max(s0 - k * _TOUCH_BLOCK, 0)
+            hi = min(s1 - k * _TOUCH_BLOCK, _TOUCH_BLOCK - 1)
+            if self._block(k)[lo : hi + 1].any():
+                return True
+        return False
+
+    def __call__(self, s0: int, s1: int) -> bool:
+        """``pair_touch(a, b, s0, s1, clearance)``."""
+        if self._overlap_at_sample(s0, s1):
+            return True
+        # No overlapping sample: a contact at a sample needs a clearance above zero; pair_touch's
+        # own search on the window, from the exact distances, decides.
+        sl = slice(s0, s1 + 1)
+        f = rect_signed_distance(self.a.corners[sl], self.b.corners[sl])
+        if (f < self._thr).any():
+            return True
+        delta = self.a.delta[s0:s1] + self.b.delta[s0:s1]
+        t = self.a.grid[sl]
+        return run_search(_hidden_contacts(t, f, delta, self._thr), self._dist_at, self._bound)[2]

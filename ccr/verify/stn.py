@@ -42,6 +42,7 @@ robot, is decided exactly from two longest gaps of that graph
 
 from __future__ import annotations
 
+import bisect
 import copy
 import enum
 import itertools
@@ -309,6 +310,14 @@ class TimingNetwork:
         self._bar_steps: dict[str, npt.NDArray[np.int64]] = {
             r: np.array([i for i, st in enumerate(c) if st.is_barrier], dtype=np.int64) for r, c in self.chains.items()
         }
+        self._bar_list: dict[str, list[int]] = {r: steps.tolist() for r, steps in self._bar_steps.items()}
+        #: Per robot, the boundary just after each all-robot barrier, in their order (:meth:`_origin`).
+        self._full_after: dict[str, list[int]] = {
+            r: [self.barpos[b][r] + 1 for b in self.full_barriers] for r in self.robots
+        }
+        # Structure only, so shared with every network of another drift (with_drift).
+        self._origin_starts: dict[int, tuple[dict[str, int], int | None]] = {}
+        self._prefix_cache: dict[str, tuple[list[float], list[float]]] = {}
         self.nominal_d: dict[str, FloatArray] = {
             r: np.array([0.0 if st.is_barrier else st.nominal for st in c], dtype=np.float64)
             for r, c in self.chains.items()
@@ -350,6 +359,14 @@ class TimingNetwork:
         # A new dict, not cleared: a network from with_drift shares its parent's __dict__ values.
         self._gap_graphs: dict[int, tuple[PrecedenceGraph, _Nodes]] = {}
         self._gap_pairs: dict[tuple[int, int, int], _GapPair] = {}
+
+    def _prefix_lists(self, r: str) -> tuple[list[float], list[float]]:
+        """The plan's prefix sums of ``r``'s durations and of their drifting part, as lists (for
+        the closed form's few entries; the bounds' arrays are ``nominal -/+ drift * band``)."""
+        got = self._prefix_cache.get(r)
+        if got is None:
+            got = self._prefix_cache[r] = (self._pnom[r].tolist(), self._pband[r].tolist())
+        return got
 
     # --- derived networks ---------------------------------------------------------------------
 
@@ -425,15 +442,28 @@ class TimingNetwork:
     # --- the reduced distance graph -----------------------------------------------------------
 
     def _origin(self, events: Iterable[PosEvent]) -> tuple[dict[str, int], int | None]:
-        """Start boundary of each robot: after the latest all-robot barrier before ``events``."""
+        """Start boundary of each robot: after the latest all-robot barrier before ``events``.
+
+        The start dict is shared between questions of the same origin (built once): callers
+        read it and must not change it.
+        """
         first: dict[str, float] = {}
         for r, p in events:
             first[r] = min(first.get(r, p), p)
-        for b in reversed(self.full_barriers):
-            bp = self.barpos[b]
-            if all(bp[r] + 1 <= p for r, p in first.items()):
-                return {r: bp[r] + 1 for r in self.robots}, b
-        return dict.fromkeys(self.robots, 0), None
+        # A robot's boundaries after the all-robot barriers grow along the barriers' order, so
+        # the barriers that every event comes after are a prefix of that order: per robot a
+        # bisection, the origin the last barrier of the shortest prefix.
+        after = self._full_after
+        k = min((bisect.bisect_right(after[r], p) for r, p in first.items()), default=len(self.full_barriers))
+        got = self._origin_starts.get(k)
+        if got is None:
+            if k == 0:
+                got = (dict.fromkeys(self.robots, 0), None)
+            else:
+                b = self.full_barriers[k - 1]
+                got = ({r: self.barpos[b][r] + 1 for r in self.robots}, b)
+            self._origin_starts[k] = got
+        return got
 
     def _needed(self, events: Sequence[PosEvent], start: dict[str, int]) -> dict[str, float]:
         """How far each robot's chain matters: up to ``events`` and, backwards, every barrier
@@ -732,26 +762,58 @@ class TimingNetwork:
         """
         start, origin = self._origin(events)
         (p1, p2), (q1, q2) = span_a, span_b
+        bar_list = self._bar_list
         for r, top in ((a, p1 if p2 is None else p2), (b, q1 if q2 is None else q2)):
-            steps = self._bar_steps[r]
-            k = int(np.searchsorted(steps, start[r]))
+            steps = bar_list[r]
+            k = bisect.bisect_left(steps, start[r])
             if k < len(steps) and steps[k] < top:
                 return False
-        plo_a, phi_a, plo_b, phi_b = self._plo[a], self._phi[a], self._plo[b], self._phi[b]
-        xl = _interp(plo_a, p1) - float(plo_a[start[a]])
-        xh = _interp(phi_a, p1) - float(phi_a[start[a]])
-        yl = _interp(plo_b, q1) - float(plo_b[start[b]])
-        yh = _interp(phi_b, q1) - float(phi_b[start[b]])
-        ph = INF if p2 is None else _interp(phi_a, p2) - _interp(phi_a, p1)
-        qh = INF if q2 is None else _interp(phi_b, q2) - _interp(phi_b, q1)
+        # The bounds' prefix sums at the few entries needed, each as the network's arrays
+        # (``_plo``/``_phi``) hold it (the same two operations per entry, so the same bits):
+        # no array over the whole chain per question of a drift-scaled network.
+        ea, eb = self.drift[a], self.drift[b]
+        na, ba = self._prefix_lists(a)
+        nb, bb = self._prefix_lists(b)
+
+        def lo_a(x: float) -> float:
+            k = int(x)
+            f = x - k
+            v = na[k] - ea * ba[k]
+            return v if f <= 0.0 else v + f * ((na[k + 1] - ea * ba[k + 1]) - v)
+
+        def hi_a(x: float) -> float:
+            k = int(x)
+            f = x - k
+            v = na[k] + ea * ba[k]
+            return v if f <= 0.0 else v + f * ((na[k + 1] + ea * ba[k + 1]) - v)
+
+        def lo_b(x: float) -> float:
+            k = int(x)
+            f = x - k
+            v = nb[k] - eb * bb[k]
+            return v if f <= 0.0 else v + f * ((nb[k + 1] - eb * bb[k + 1]) - v)
+
+        def hi_b(x: float) -> float:
+            k = int(x)
+            f = x - k
+            v = nb[k] + eb * bb[k]
+            return v if f <= 0.0 else v + f * ((nb[k + 1] + eb * bb[k + 1]) - v)
+
+        sa, sb = start[a], start[b]
+        xl = lo_a(p1) - lo_a(sa)
+        xh = hi_a(p1) - hi_a(sa)
+        yl = lo_b(q1) - lo_b(sb)
+        yh = hi_b(q1) - hi_b(sb)
+        ph = INF if p2 is None else hi_a(p2) - hi_a(p1)
+        qh = INF if q2 is None else hi_b(q2) - hi_b(q1)
         if ph <= EPS or qh <= EPS:
             return None
         lo_d, hi_d = max(xl - yh, -ph), min(xh - yl, qh)
         # Closed at the interval-sum ends, open at -p and q.
         if lo_d > hi_d + EPS or (xl - yh >= qh - EPS) or (xh - yl <= -ph + EPS):
             return None
-        d = (lo_d + hi_d) / 2.0 if np.isfinite(lo_d + hi_d) else (
-            lo_d + 1.0 if np.isfinite(lo_d) else hi_d - 1.0
+        d = (lo_d + hi_d) / 2.0 if math.isfinite(lo_d + hi_d) else (
+            lo_d + 1.0 if math.isfinite(lo_d) else hi_d - 1.0
         )
         x = min(max(xl, yl + d), xh)
         y = x - d

@@ -2,7 +2,7 @@
 windows and the contacts at equal planned times, which are the geometric checker's business.
 
 ``touch`` runs the geometric checker's own episode search on the window asked about (exact
-footprint distances with its motion bound; :func:`~ccr.verify.episodes.pair_touch` is the yes or
+footprint distances with its motion bound; :class:`~ccr.verify.episodes.PairTouch` is the yes or
 no of :func:`~ccr.verify.episodes.pair_episodes`), so timing leaves out exactly the contacts that
 geometry reports as ``collision``.
 """
@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from ccr.schedule import Plan
-from ccr.verify.episodes import pair_touch
+from ccr.verify.episodes import PairTouch
 from ccr.verify.footprint import FloatArray
 from ccr.verify.motion import RobotMotion, plan_grid
 
@@ -33,6 +33,7 @@ class NominalGeometry:
         self.clearance = clearance
         self.grid = plan_grid(plan)
         self._motions: dict[str, RobotMotion] = {}
+        self._touches: dict[tuple[str, str], PairTouch] = {}
         self._halvings: dict[tuple[str, float, float, bool, float], HalvingBoxes] = {}
 
     def motion(self, robot: str) -> RobotMotion:
@@ -51,7 +52,12 @@ class NominalGeometry:
         s0 = max(0, int(np.searchsorted(grid, t0, side="right")) - 1)
         s1 = min(n - 1, int(np.searchsorted(grid, min(t1, float(grid[-1])), side="left")))
         s1 = max(s1, min(s0 + 1, n - 1))
-        return pair_touch(self.motion(a), self.motion(b), s0, s1, self.clearance)
+        # One PairTouch per robot pair: the same answers as ``pair_touch``, the distances at the
+        # samples computed once for the many short windows asked about.
+        pt = self._touches.get((a, b))
+        if pt is None:
+            pt = self._touches[(a, b)] = PairTouch(self.motion(a), self.motion(b), self.clearance)
+        return pt(s0, s1)
 
     def box(self, robot: str, t0: float, t1: float, moving: bool) -> FloatArray:
         """An oriented box (1, 4, 2) holding the robot's inflated footprint over [t0, t1].
