@@ -299,28 +299,39 @@ def pair_touch(a: RobotMotion, b: RobotMotion, s0: int, s1: int, clearance: floa
 
 #: Samples whose separations :class:`PairTouch` computes at once (a block on first use).
 _TOUCH_BLOCK = 128
+#: How far (m) an exact distance may fall below the separating-axis gap by rounding, at most:
+#: mathematically never (a projection on a unit normal never increases distances); rounding in
+#: either is below 1e-12 m for stage coordinates, so a micrometre is far on the safe side.
+_GAP_ROUNDING = 1e-6
 
 
 class PairTouch:
-    """:func:`pair_touch` of two robots on many windows of the same grid, answering most of them
-    from separations computed once per block of :data:`_TOUCH_BLOCK` samples.
+    """:func:`pair_touch` of two robots on many windows of the same grid, answering from
+    separating-axis gaps computed once per block of :data:`_TOUCH_BLOCK` samples, with exact
+    distances only at the samples where they can change the answer.
 
     The timing analysis asks whether two robots touch in the plan on thousands of short,
-    overlapping windows (a few samples each), most of them at a contact of the plan.  Each
-    :func:`pair_touch` call evaluated the exact distances on its window, some hundreds of array
-    operations on a handful of rows.  But a sample whose separating-axis gap is not positive is
-    a contact exactly when that gap is below the threshold (the exact distance *is* the gap
-    there, :func:`~ccr.verify.footprint.rect_signed_distance`), and the gaps are elementwise in
-    the samples, so a block's values are the window's to the last bit.  Only a window without
-    such a sample is searched as :func:`pair_touch` searches it, on the same inputs: every
-    answer is :func:`pair_touch`'s.
+    overlapping windows, most of them at a contact of the plan, and once per episode on its
+    whole window.  :func:`pair_touch` evaluated the exact distances on every sample of each
+    window (the vertex-to-edge distances are most of its cost).  But:
+
+    - at a sample whose gap is not positive the exact distance *is* the gap
+      (:func:`~ccr.verify.footprint.rect_signed_distance`), and the gaps are elementwise in the
+      samples, so a block's values are the window's to the last bit;
+    - a positive gap is a lower bound on the exact distance, so a sample whose gap clears the
+      threshold is no contact, and a sample interval whose gaps clear the search's bound
+      (:func:`_hidden_contacts`: half the ends' sum less the motion between them) is no
+      candidate of the search between samples, with either value.
+
+    So the exact distances are needed only at the other samples; elsewhere the search gets the
+    gaps, which change none of its decisions: every answer is :func:`pair_touch`'s.
     """
 
     def __init__(self, a: RobotMotion, b: RobotMotion, clearance: float) -> None:
         self.a, self.b = a, b
         self.clearance = clearance
         self._thr = clearance - _EPS
-        self._blocks: dict[int, BoolArray] = {}
+        self._blocks: dict[int, FloatArray] = {}
 
         def dist_at(times: FloatArray) -> FloatArray:
             return rect_signed_distance(a.corners_at(times), b.corners_at(times))
@@ -330,35 +341,45 @@ class PairTouch:
 
         self._dist_at, self._bound = dist_at, bound
 
-    def _block(self, k: int) -> BoolArray:
-        """Block ``k``'s samples at which the robots overlap deeper than the threshold."""
+    def _block(self, k: int) -> FloatArray:
+        """The separating-axis gaps of block ``k``'s samples."""
         got = self._blocks.get(k)
         if got is None:
             sl = slice(k * _TOUCH_BLOCK, (k + 1) * _TOUCH_BLOCK)
-            sep = rect_separation(self.a.corners[sl], self.b.corners[sl])
-            got = self._blocks[k] = (sep <= 0.0) & (sep < self._thr)
+            got = self._blocks[k] = rect_separation(self.a.corners[sl], self.b.corners[sl])
         return got
 
-    def _overlap_at_sample(self, s0: int, s1: int) -> bool:
-        """Whether a sample of ``s0..s1`` is a contact with a non-positive gap."""
+    def separations(self, s0: int, s1: int) -> FloatArray:
+        """The separating-axis gaps at samples ``s0..s1`` (inclusive)."""
         k0, k1 = s0 // _TOUCH_BLOCK, s1 // _TOUCH_BLOCK
-        for k in range(k0, k1 + 1):
-            lo = max(s0 - k * _TOUCH_BLOCK, 0)
-            hi = min(s1 - k * _TOUCH_BLOCK, _TOUCH_BLOCK - 1)
-            if self._block(k)[lo : hi + 1].any():
-                return True
-        return False
+        lo = s0 - k0 * _TOUCH_BLOCK
+        if k0 == k1:
+            return self._block(k0)[lo : lo + s1 - s0 + 1]
+        return np.concatenate([self._block(k) for k in range(k0, k1 + 1)])[lo : lo + s1 - s0 + 1]
 
     def __call__(self, s0: int, s1: int) -> bool:
         """``pair_touch(a, b, s0, s1, clearance)``."""
-        if self._overlap_at_sample(s0, s1):
-            return True
-        # No overlapping sample: a contact at a sample needs a clearance above zero; pair_touch's
-        # own search on the window, from the exact distances, decides.
-        sl = slice(s0, s1 + 1)
-        f = rect_signed_distance(self.a.corners[sl], self.b.corners[sl])
-        if (f < self._thr).any():
-            return True
+        thr = self._thr
+        sep = self.separations(s0, s1)
+        apart = sep > 0.0
+        if (~apart & (sep < thr)).any():
+            return True  # a sample overlapping deeper than the threshold
         delta = self.a.delta[s0:s1] + self.b.delta[s0:s1]
-        t = self.a.grid[sl]
-        return run_search(_hidden_contacts(t, f, delta, self._thr), self._dist_at, self._bound)[2]
+        # Where the exact distance matters: apart samples near the threshold, and both ends of
+        # the intervals the search between samples could examine.
+        near = 0.5 * (sep[:-1] + sep[1:] - delta) < thr + _GAP_ROUNDING
+        need = apart & (sep < thr + _GAP_ROUNDING)
+        need[:-1] |= near
+        need[1:] |= near
+        need &= apart
+        f = sep
+        if need.any():
+            f = sep.copy()
+            idx = np.flatnonzero(need)
+            f[idx] = rect_signed_distance(self.a.corners[s0 + idx], self.b.corners[s0 + idx])
+            if (f < thr).any():
+                return True
+        if not near.any():
+            return False  # no contact at a sample, no interval for the search to examine
+        t = self.a.grid[s0 : s1 + 1]
+        return run_search(_hidden_contacts(t, f, delta, thr), self._dist_at, self._bound)[2]

@@ -108,6 +108,23 @@ def _interp(arr: FloatArray, x: float) -> float:
     return float(arr[k] + f * (arr[k + 1] - arr[k]))
 
 
+def _lower_at(nom: list[float], band: list[float], e: float, x: float) -> float:
+    """``_interp(nom - e * band, x)`` from the two entries it reads: the same operations on each
+    entry as the array (``TimingNetwork._plo``), so the same bits."""
+    k = int(x)
+    f = x - k
+    v = nom[k] - e * band[k]
+    return v if f <= 0.0 else v + f * ((nom[k + 1] - e * band[k + 1]) - v)
+
+
+def _upper_at(nom: list[float], band: list[float], e: float, x: float) -> float:
+    """``_interp(nom + e * band, x)`` (``TimingNetwork._phi``), as :func:`_lower_at`."""
+    k = int(x)
+    f = x - k
+    v = nom[k] + e * band[k]
+    return v if f <= 0.0 else v + f * ((nom[k + 1] + e * band[k + 1]) - v)
+
+
 @dataclass(frozen=True, slots=True)
 class Step:
     """One step of a robot's chain: timed (``nominal`` seconds, drifting or not) or a barrier.
@@ -774,38 +791,13 @@ class TimingNetwork:
         ea, eb = self.drift[a], self.drift[b]
         na, ba = self._prefix_lists(a)
         nb, bb = self._prefix_lists(b)
-
-        def lo_a(x: float) -> float:
-            k = int(x)
-            f = x - k
-            v = na[k] - ea * ba[k]
-            return v if f <= 0.0 else v + f * ((na[k + 1] - ea * ba[k + 1]) - v)
-
-        def hi_a(x: float) -> float:
-            k = int(x)
-            f = x - k
-            v = na[k] + ea * ba[k]
-            return v if f <= 0.0 else v + f * ((na[k + 1] + ea * ba[k + 1]) - v)
-
-        def lo_b(x: float) -> float:
-            k = int(x)
-            f = x - k
-            v = nb[k] - eb * bb[k]
-            return v if f <= 0.0 else v + f * ((nb[k + 1] - eb * bb[k + 1]) - v)
-
-        def hi_b(x: float) -> float:
-            k = int(x)
-            f = x - k
-            v = nb[k] + eb * bb[k]
-            return v if f <= 0.0 else v + f * ((nb[k + 1] + eb * bb[k + 1]) - v)
-
         sa, sb = start[a], start[b]
-        xl = lo_a(p1) - lo_a(sa)
-        xh = hi_a(p1) - hi_a(sa)
-        yl = lo_b(q1) - lo_b(sb)
-        yh = hi_b(q1) - hi_b(sb)
-        ph = INF if p2 is None else hi_a(p2) - hi_a(p1)
-        qh = INF if q2 is None else hi_b(q2) - hi_b(q1)
+        xl = _lower_at(na, ba, ea, p1) - _lower_at(na, ba, ea, sa)
+        xh = _upper_at(na, ba, ea, p1) - _upper_at(na, ba, ea, sa)
+        yl = _lower_at(nb, bb, eb, q1) - _lower_at(nb, bb, eb, sb)
+        yh = _upper_at(nb, bb, eb, q1) - _upper_at(nb, bb, eb, sb)
+        ph = INF if p2 is None else _upper_at(na, ba, ea, p2) - _upper_at(na, ba, ea, p1)
+        qh = INF if q2 is None else _upper_at(nb, bb, eb, q2) - _upper_at(nb, bb, eb, q1)
         if ph <= EPS or qh <= EPS:
             return None
         lo_d, hi_d = max(xl - yh, -ph), min(xh - yl, qh)
