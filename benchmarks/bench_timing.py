@@ -9,7 +9,8 @@ symbolic states per second on the timing networks of small shows.
 
 ``--scaling`` instead measures how the drift analysis grows (issue 13): crowded shows of 2..32
 robots x 200 instructions and 8 robots x 50..800 instructions, CPU seconds of ``analyze_timing``
-in a child process per show, with the fitted growth exponents; ``--reference REV`` runs that git
+in a child process per show, with the fitted growth exponents (of CPU seconds, and of CPU seconds
+per drift collision: the shows' density of collisions is not fixed); ``--reference REV`` runs that git
 revision's code on the same plans in the same run and checks that every verdict is byte-identical.
 
     python benchmarks/bench_timing.py --scaling [--reference REV] [--repeat N]
@@ -231,7 +232,7 @@ def print_scaling(
     """Measure both series with :func:`drift_times` and print them with the fitted exponents."""
     sizes = [(n, 200) for n in robots] + [(8, m) for m in instructions if m != 200 or 8 not in robots]
     head = f"{'robots':>6} {'instr':>6} {'new_cpu_s':>10} {'ref_cpu_s':>10} {'ref/new':>8} {'same':>5} "
-    print(head + f"{'candidates':>10} {'queries':>8} {'conflicts':>9}", flush=True)
+    print(head + f"{'candidates':>10} {'queries':>8} {'conflicts':>9} {'ms/confl':>8}", flush=True)
 
     def show(row: DriftTime) -> None:
         ref = f"{row.ref.best:10.2f} {row.ref.best / row.new.best:8.1f}" if row.ref else f"{'-':>10} {'-':>8}"
@@ -239,7 +240,8 @@ def print_scaling(
         s = row.new.stats
         print(
             f"{row.robots:6d} {row.instructions:6d} {row.new.best:10.2f} {ref} {same:>5} "
-            f"{int(s['candidates']):10d} {int(s['queries']):8d} {row.new.conflicts:9d}",
+            f"{int(s['candidates']):10d} {int(s['queries']):8d} {row.new.conflicts:9d} "
+            f"{1000.0 * row.new.best / max(row.new.conflicts, 1):8.1f}",
             flush=True,
         )
 
@@ -259,6 +261,15 @@ def print_scaling(
             if len(xs) >= 4:
                 line += f", {growth_exponent(xs[-3:], secs[-3:]):.2f} over {xs[-3]}..{xs[-1]}"
             print(line)
+        # The shows' density of collisions is not fixed: collisions per neighbouring pair of
+        # lanes vary by a factor of two between seeds and sizes, and robots two lanes apart
+        # meet from 16 robots on.  CPU seconds per collision take that out: its exponent is
+        # the growth of the cost of one collision.
+        for name, series in runs.items():
+            per = [run.best / max(run.conflicts, 1) for run in series if run is not None]
+            if len(per) == len(xs) >= 2:
+                fit = growth_exponent(xs, per)
+                print(f"exponent of CPU per collision in {label}, {name}: {fit:.2f} over {xs[0]}..{xs[-1]}")
     return rows
 
 
