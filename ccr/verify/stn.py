@@ -594,7 +594,7 @@ class TimingNetwork:
             # look-ups; the gap decision would first build the question's precedence graph.
             # Its witness differs from the gap decision's, but callers of this path keep none.
             fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
-            if fast is not False:
+            if fast is None or isinstance(fast, Witness):
                 return fast
             # A network of the drift bisection: the gap decision's bound table costs far less
             # than one search (its whole-show simulations are what the flag avoids).
