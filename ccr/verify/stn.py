@@ -108,6 +108,23 @@ def _interp(arr: FloatArray, x: float) -> float:
     return float(arr[k] + f * (arr[k + 1] - arr[k]))
 
 
+def _lower_at(nom: list[float], band: list[float], e: float, x: float) -> float:
+    """``_interp(nom - e * band, x)`` from the two entries it reads: the same operations on each
+    entry as the array (``TimingNetwork._plo``), so the same bits."""
+    k = int(x)
+    f = x - k
+    v = nom[k] - e * band[k]
+    return v if f <= 0.0 else v + f * ((nom[k + 1] - e * band[k + 1]) - v)
+
+
+def _upper_at(nom: list[float], band: list[float], e: float, x: float) -> float:
+    """``_interp(nom + e * band, x)`` (``TimingNetwork._phi``), as :func:`_lower_at`."""
+    k = int(x)
+    f = x - k
+    v = nom[k] + e * band[k]
+    return v if f <= 0.0 else v + f * ((nom[k + 1] + e * band[k + 1]) - v)
+
+
 @dataclass(frozen=True, slots=True)
 class Step:
     """One step of a robot's chain: timed (``nominal`` seconds, drifting or not) or a barrier.
@@ -310,13 +327,14 @@ class TimingNetwork:
         self._bar_steps: dict[str, npt.NDArray[np.int64]] = {
             r: np.array([i for i, st in enumerate(c) if st.is_barrier], dtype=np.int64) for r, c in self.chains.items()
         }
-        # The same as lists, and each robot's boundary after every all-robot barrier (rising along
-        # ``full_barriers``: every chain holds them in that order), for the questions that
-        # :meth:`_overlap_from_gaps` answers without a graph: a bisection, no numpy call.
-        self._bar_list: dict[str, list[int]] = {r: s.tolist() for r, s in self._bar_steps.items()}
+        self._bar_list: dict[str, list[int]] = {r: steps.tolist() for r, steps in self._bar_steps.items()}
+        #: Per robot, the boundary just after each all-robot barrier, in their order (:meth:`_origin`).
         self._full_after: dict[str, list[int]] = {
             r: [self.barpos[b][r] + 1 for b in self.full_barriers] for r in self.robots
         }
+        # Structure only, so shared with every network of another drift (with_drift).
+        self._origin_starts: dict[int, tuple[dict[str, int], int | None]] = {}
+        self._prefix_cache: dict[str, tuple[list[float], list[float]]] = {}
         self.nominal_d: dict[str, FloatArray] = {
             r: np.array([0.0 if st.is_barrier else st.nominal for st in c], dtype=np.float64)
             for r, c in self.chains.items()
@@ -358,6 +376,14 @@ class TimingNetwork:
         # A new dict, not cleared: a network from with_drift shares its parent's __dict__ values.
         self._gap_graphs: dict[int, tuple[PrecedenceGraph, _Nodes]] = {}
         self._gap_pairs: dict[tuple[int, int, int], _GapPair] = {}
+
+    def _prefix_lists(self, r: str) -> tuple[list[float], list[float]]:
+        """The plan's prefix sums of ``r``'s durations and of their drifting part, as lists (for
+        the closed form's few entries; the bounds' arrays are ``nominal -/+ drift * band``)."""
+        got = self._prefix_cache.get(r)
+        if got is None:
+            got = self._prefix_cache[r] = (self._pnom[r].tolist(), self._pband[r].tolist())
+        return got
 
     # --- derived networks ---------------------------------------------------------------------
 
@@ -433,15 +459,28 @@ class TimingNetwork:
     # --- the reduced distance graph -----------------------------------------------------------
 
     def _origin(self, events: Iterable[PosEvent]) -> tuple[dict[str, int], int | None]:
-        """Start boundary of each robot: after the latest all-robot barrier before ``events``."""
+        """Start boundary of each robot: after the latest all-robot barrier before ``events``.
+
+        The start dict is shared between questions of the same origin (built once): callers
+        read it and must not change it.
+        """
         first: dict[str, float] = {}
         for r, p in events:
             first[r] = min(first.get(r, p), p)
-        for b in reversed(self.full_barriers):
-            bp = self.barpos[b]
-            if all(bp[r] + 1 <= p for r, p in first.items()):
-                return {r: bp[r] + 1 for r in self.robots}, b
-        return dict.fromkeys(self.robots, 0), None
+        # A robot's boundaries after the all-robot barriers grow along the barriers' order, so
+        # the barriers that every event comes after are a prefix of that order: per robot a
+        # bisection, the origin the last barrier of the shortest prefix.
+        after = self._full_after
+        k = min((bisect.bisect_right(after[r], p) for r, p in first.items()), default=len(self.full_barriers))
+        got = self._origin_starts.get(k)
+        if got is None:
+            if k == 0:
+                got = (dict.fromkeys(self.robots, 0), None)
+            else:
+                b = self.full_barriers[k - 1]
+                got = ({r: self.barpos[b][r] + 1 for r in self.robots}, b)
+            self._origin_starts[k] = got
+        return got
 
     def _needed(self, events: Sequence[PosEvent], start: dict[str, int]) -> dict[str, float]:
         """How far each robot's chain matters: up to ``events`` and, backwards, every barrier
@@ -549,20 +588,33 @@ class TimingNetwork:
         if prefilter:
             cheap = self._prefiltered(events, a, span_a, b, span_b)
         else:
+            # Yes or no for the candidate search, the near misses and the drift bisection.  With
+            # no barrier between the last all-robot one and the events (nearly every question
+            # of a show synchronized by all robots) the closed form is exact and costs a few
+            # look-ups; the gap decision would first build the question's precedence graph.
+            # Its witness differs from the gap decision's, but callers of this path keep none.
+            fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
+            if fast is None or isinstance(fast, Witness):
+                return fast
             # A network of the drift bisection: the gap decision's bound table costs far less
             # than one search (its whole-show simulations are what the flag avoids).
             cheap = self._overlap_from_gaps(a, span_a, b, span_b, local=True)
+            if cheap is _UNDECIDED:
+                return self._overlap_by_search(a, span_a, b, span_b, closed_form=False)
         if cheap is not _UNDECIDED:
             return cheap
         return self._overlap_by_search(a, span_a, b, span_b)
 
-    def _overlap_by_search(self, a: str, span_a: PosSpan, b: str, span_b: PosSpan) -> Witness | None:
+    def _overlap_by_search(
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, closed_form: bool = True
+    ) -> Witness | None:
         """The exact answer without the shortcuts in front of it: the closed form when no barrier
         lies between, else the depth-first search on the distance graph (the reference the
-        shortcuts are tested against)."""
+        shortcuts are tested against).  ``closed_form=False``: the caller knows it does not
+        apply."""
         (p1, p2), (q1, q2) = span_a, span_b
         events = _events(a, span_a, b, span_b)
-        fast = self._overlap_without_barriers(a, span_a, b, span_b, events)
+        fast = self._overlap_without_barriers(a, span_a, b, span_b, events) if closed_form else False
         if fast is None or isinstance(fast, Witness):
             return fast
         red = self._reduce(events)
@@ -727,26 +779,33 @@ class TimingNetwork:
         """
         start, origin = self._origin(events)
         (p1, p2), (q1, q2) = span_a, span_b
+        bar_list = self._bar_list
         for r, top in ((a, p1 if p2 is None else p2), (b, q1 if q2 is None else q2)):
-            steps = self._bar_steps[r]
-            k = int(np.searchsorted(steps, start[r]))
+            steps = bar_list[r]
+            k = bisect.bisect_left(steps, start[r])
             if k < len(steps) and steps[k] < top:
                 return False
-        plo_a, phi_a, plo_b, phi_b = self._plo[a], self._phi[a], self._plo[b], self._phi[b]
-        xl = _interp(plo_a, p1) - float(plo_a[start[a]])
-        xh = _interp(phi_a, p1) - float(phi_a[start[a]])
-        yl = _interp(plo_b, q1) - float(plo_b[start[b]])
-        yh = _interp(phi_b, q1) - float(phi_b[start[b]])
-        ph = INF if p2 is None else _interp(phi_a, p2) - _interp(phi_a, p1)
-        qh = INF if q2 is None else _interp(phi_b, q2) - _interp(phi_b, q1)
+        # The bounds' prefix sums at the few entries needed, each as the network's arrays
+        # (``_plo``/``_phi``) hold it (the same two operations per entry, so the same bits):
+        # no array over the whole chain per question of a drift-scaled network.
+        ea, eb = self.drift[a], self.drift[b]
+        na, ba = self._prefix_lists(a)
+        nb, bb = self._prefix_lists(b)
+        sa, sb = start[a], start[b]
+        xl = _lower_at(na, ba, ea, p1) - _lower_at(na, ba, ea, sa)
+        xh = _upper_at(na, ba, ea, p1) - _upper_at(na, ba, ea, sa)
+        yl = _lower_at(nb, bb, eb, q1) - _lower_at(nb, bb, eb, sb)
+        yh = _upper_at(nb, bb, eb, q1) - _upper_at(nb, bb, eb, sb)
+        ph = INF if p2 is None else _upper_at(na, ba, ea, p2) - _upper_at(na, ba, ea, p1)
+        qh = INF if q2 is None else _upper_at(nb, bb, eb, q2) - _upper_at(nb, bb, eb, q1)
         if ph <= EPS or qh <= EPS:
             return None
         lo_d, hi_d = max(xl - yh, -ph), min(xh - yl, qh)
         # Closed at the interval-sum ends, open at -p and q.
         if lo_d > hi_d + EPS or (xl - yh >= qh - EPS) or (xh - yl <= -ph + EPS):
             return None
-        d = (lo_d + hi_d) / 2.0 if np.isfinite(lo_d + hi_d) else (
-            lo_d + 1.0 if np.isfinite(lo_d) else hi_d - 1.0
+        d = (lo_d + hi_d) / 2.0 if math.isfinite(lo_d + hi_d) else (
+            lo_d + 1.0 if math.isfinite(lo_d) else hi_d - 1.0
         )
         x = min(max(xl, yl + d), xh)
         y = x - d
