@@ -125,6 +125,64 @@ def test_gap_bounds_between_positions_are_sound(net: TimingNetwork, data: st.Dat
         assert bound >= reference_max_difference(net, x, y) - 1e-9, (x, y)
 
 
+def reference_gap_bounds(g: PrecedenceGraph) -> np.ndarray:
+    """The bound table as ``gap_bounds`` computed it before it was vectorised: row by row in
+    topological order, the ancestors' entries from the rows of the inputs, the others by a
+    longest-path pass along the row (the oracle of the vectorised table)."""
+    n = g.n
+    table = np.full((n, n), -np.inf)
+    order = g.order
+    anc = g.anc
+    for u in order:
+        edges = g.preds[u]
+        row = np.min([table[q] - lo for q, lo, _ in edges], axis=0).tolist() if edges else [-np.inf] * n
+        row[u] = 0.0
+        is_anc = anc[u].tolist()
+        for v in order:
+            if v == u or is_anc[v]:
+                continue
+            row[v] = max(row[p] + hi for p, _, hi in g.preds[v])
+        table[u] = row
+    return table
+
+
+@st.composite
+def random_dags(draw: st.DrawFn) -> PrecedenceGraph:
+    """DAGs with node 0 the only root: each node draws 1-3 inputs among the earlier ones (node
+    numbers shuffled, so the topological order is not the numbering), bands with ``lo <= hi``,
+    zero-length and exact edges among them."""
+    n = draw(st.integers(1, 24))
+    perm = [0, *draw(st.permutations(list(range(1, n))))]
+    preds: list[list[tuple[int, float, float]]] = [[] for _ in range(n)]
+    for k in range(1, n):
+        ins = draw(st.lists(st.integers(0, k - 1), min_size=1, max_size=3, unique=True))
+        for i in ins:
+            lo = float(draw(st.integers(0, 6))) * draw(st.sampled_from([1.0, 0.1, 0.37]))
+            hi = lo + float(draw(st.integers(0, 4))) * draw(st.sampled_from([0.0, 0.5, 1.3]))
+            preds[perm[k]].append((perm[i], lo, hi))
+    return check_graph(preds)
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_dags())
+def test_vectorised_gap_bounds_equal_the_row_by_row_table(g: PrecedenceGraph) -> None:
+    """Bit for bit: the anti-diagonal order computes each entry from the same operands."""
+    assert np.array_equal(gap_bounds(g), reference_gap_bounds(g))
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pairwise_networks(), st.data())
+def test_vectorised_gap_bounds_on_the_networks_graphs(net: TimingNetwork, data: st.DataObject) -> None:
+    """The graphs the network builds: a stretch's whole graph and a question's causal past."""
+    r = data.draw(st.sampled_from(net.robots))
+    x: PosEvent = (r, float(data.draw(st.integers(0, len(net.chains[r])))))
+    start, origin = net._origin([x])
+    g, _ = net._epoch_graph(origin, start)
+    assert np.array_equal(gap_bounds(g), reference_gap_bounds(g))
+    local, _ = net._precedence_graph([x], start, net._needed([x], start))
+    assert np.array_equal(gap_bounds(local), reference_gap_bounds(local))
+
+
 def test_wait_behind_a_late_partner_by_hand() -> None:
     # b0 = max(A 10, B 12) and b1 = max(b0 + A 5, C 30) with 10 % drift: A waits longest at b1
     # when C is at its latest (33) and A at its earliest (max(9, 10.8) + 4.5).

@@ -1,10 +1,10 @@
 """The pruning of the candidate search (``ccr/verify/timing/windows.py``) is sound: a piece pair it
 leaves out cannot overlap under any admissible timing (the exact decision of the temporal
-network says so), and a robot pair it leaves out has no piece pair that passes both tests.
+network says so), and a robot pair it leaves out has no piece pair that passes the tests.
 
 Random shows of 2-3 robots with barriers over everyone or a subset (the replay property's
-layouts), so that epochs (cut at all-robot barriers), pairwise barriers inside them and the final
-rest all occur.
+layouts), so that epochs (cut at all-robot barriers), pairwise barriers inside them (timed from
+their releases, :func:`~ccr.verify.timing.windows.partner_ranges`) and the final rest all occur.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from ccr.verify.timing import build_network
 from ccr.verify.timing.pieces import robot_pieces
-from ccr.verify.timing.windows import KEY_MARGIN, Windows, epochs_of, meeting_pairs, piece_windows
+from ccr.verify.timing.windows import KEY_MARGIN, Windows, epochs_of, meeting_pairs, partner_ranges, piece_windows
 from tests.scripts_gen import examples
 from tests.verify.test_timing_replay import Layout, build, layouts
 
@@ -40,11 +40,15 @@ def test_pruned_pairs_cannot_overlap(layout: Layout, clearance: float) -> None:
         # Non-decreasing along the chain: the candidate search's range search relies on it.
         for arr in (w.early, w.late, w.key_lo, w.key_hi):
             assert bool(np.all(np.diff(arr[np.isfinite(arr)]) >= 0.0)), r
+        for k in w.references:
+            assert bool(np.all(np.diff(k.lo, axis=1) >= 0.0)) and bool(np.all(np.diff(k.hi, axis=1) >= 0.0)), r
     meeting = set(meeting_pairs(robots, windows, epochs, names))
     for a, b in itertools.combinations(names, 2):
         ma, mb, wa, wb = robots[a], robots[b], windows[a], windows[b]
+        jlo, jhi = partner_ranges(a, wa, b, wb)
         for i, j in itertools.product(range(len(ma.pieces)), range(len(mb.pieces))):
-            if _key_meet(wa, i, wb, j):
+            if jlo[i] <= j < jhi[i]:
+                assert _key_meet(wa, i, wb, j)  # the references only narrow the epoch keys' range
                 if (a, b) not in meeting:
                     # Left out in space: their boxes do not even meet as axis-aligned boxes.
                     lo_a, hi_a = ma.boxes[i].min(axis=0), ma.boxes[i].max(axis=0)
@@ -80,5 +84,39 @@ def test_an_all_robot_synchronize_separates_the_epochs() -> None:
         if wa.early[i] < wb.late[j] and wb.early[j] < wa.late[i] and not _key_meet(wa, i, wb, j)
     ]
     assert pruned  # the drift since the show began widens the windows across the barrier
+    for i, j in pruned:
+        assert net.can_overlap("A", robots["A"].pieces[i].span, "B", robots["B"].pieces[j].span) is None
+
+
+def test_a_pairwise_synchronize_separates_its_robots() -> None:
+    """No all-robot barrier: A and B cross the same place 3 s apart after their pairwise
+    synchronize, which C never joins.  Counted from the show's start (20 s of drift at 10 %) the
+    windows overlap; counted from the release of A and B's barrier they do not, and the pairs
+    pruned that way cannot overlap."""
+    a_before = (("wait", 20.0),)
+    b_before = (("move", 0.5, 0.25), ("wait", 19.0))
+    c_moves = (("move", 2.0, 0.25), ("wait", 30.0))
+    after = ((("move", 4.0, 0.25),), (("wait", 3.0), ("move", 4.0, 0.25)), ())
+    layout = Layout(
+        starts=((1.0, 2.0, 0.0), (1.0, 2.0, 0.0), (1.0, 9.0, 0.0)),
+        phases=(((a_before, b_before, c_moves), (0, 1)), (after, ())),
+        accel=None,
+        drift=0.1,
+        clearance=0.0,
+    )
+    plan = build(layout).plan
+    net, chains = build_network(plan, layout.drift)
+    robots = {r: robot_pieces(c, net, plan.dt, 0.0) for r, c in chains.items()}
+    epochs = epochs_of(net)
+    assert epochs.count == 1 and len(epochs.references) == 1
+    wa, wb = (piece_windows(robots[r], net, epochs) for r in ("A", "B"))
+    jlo, jhi = partner_ranges("A", wa, "B", wb)
+    pruned = [
+        (i, j)
+        for i in range(len(wa.early))
+        for j in range(len(wb.early))
+        if _key_meet(wa, i, wb, j) and wa.early[i] < wb.late[j] and not jlo[i] <= j < jhi[i]
+    ]
+    assert pruned  # 2 s of drift either way before the barrier, 0.4 s after it
     for i, j in pruned:
         assert net.can_overlap("A", robots["A"].pieces[i].span, "B", robots["B"].pieces[j].span) is None

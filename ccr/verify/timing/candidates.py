@@ -19,7 +19,7 @@ from ccr.verify.timing.near_miss import near_miss
 from ccr.verify.timing.network import CELL_TIME
 from ccr.verify.timing.nominal import NominalGeometry
 from ccr.verify.timing.pieces import Leaves, RobotPieces, Side
-from ccr.verify.timing.windows import KEY_MARGIN, Windows
+from ccr.verify.timing.windows import Windows, partner_ranges
 
 __all__ = ["Hit", "pair_hits"]
 
@@ -78,16 +78,11 @@ def _candidates(ma: RobotPieces, mb: RobotPieces, wa: Windows, wb: Windows) -> l
     Windows are non-decreasing along a chain, so B's partners of each A piece are a range, for
     the show-time windows and for the epoch keys (:mod:`.windows`) alike: the pair must pass
     both.  The epoch keys keep the range to the pieces near in time since the last all-robot
-    barrier; the show-time windows alone would grow with the whole show's drift.
+    barrier; the show-time windows alone would grow with the whole show's drift.  In an epoch
+    with barriers of some robots only, the times from each of its releases on either robot's
+    chain prune the same way (:func:`~.windows.partner_ranges`).
     """
-    jlo = np.maximum(
-        np.searchsorted(wb.late, wa.early, side="right"),
-        np.searchsorted(wb.key_hi, wa.key_lo - KEY_MARGIN, side="right"),
-    )
-    jhi = np.minimum(
-        np.searchsorted(wb.early, wa.late, side="left"),
-        np.searchsorted(wb.key_lo, wa.key_hi + KEY_MARGIN, side="left"),
-    )
+    jlo, jhi = partner_ranges(ma.name, wa, mb.name, wb)
     cnt = np.maximum(jhi - jlo, 0)
     if cnt.sum() == 0:
         return []

@@ -36,7 +36,17 @@ from ccr.verify.footprint import FloatArray
 from ccr.verify.stn import TimingNetwork
 from ccr.verify.timing.pieces import RobotPieces
 
-__all__ = ["KEY_MARGIN", "Epochs", "Windows", "epochs_of", "meeting_pairs", "piece_windows"]
+__all__ = [
+    "KEY_MARGIN",
+    "Epochs",
+    "ReferenceKeys",
+    "References",
+    "Windows",
+    "epochs_of",
+    "meeting_pairs",
+    "partner_ranges",
+    "piece_windows",
+]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -44,6 +54,23 @@ IntArray = npt.NDArray[np.int64]
 #: search may place a release up to 1e-7 s after its last arrival per barrier, and float sums
 #: differ by far less; a millisecond keeps every pair an exact query could accept.
 KEY_MARGIN = 1e-3
+
+
+@dataclass(frozen=True)
+class References:
+    """The reference events of one epoch that holds barriers of some robots only, with the bound
+    table of the epoch's precedence graph (:func:`~ccr.verify.precedence.gap_bounds`):
+    ``table[u, v] >= t_v - t_u`` under every admissible timing."""
+
+    epoch: int
+    table: FloatArray
+    #: The graph's nodes in each robot's chain, in chain order: positions and node numbers.
+    chain_pos: dict[str, IntArray]
+    chain_node: dict[str, IntArray]
+    #: The reference events (the epoch's start and every release in it), as graph nodes, and
+    #: the robots whose chain holds each (the start: everyone).
+    nodes: IntArray
+    owners: tuple[frozenset[str], ...]
 
 
 @dataclass(frozen=True)
@@ -58,6 +85,8 @@ class Epochs:
     release_hi: FloatArray
     #: Key spacing between epochs: more than any offset within an epoch, plus the margin.
     width: float
+    #: The epochs with barriers of some robots only: their reference events.
+    references: tuple[References, ...] = ()
 
     @property
     def count(self) -> int:
@@ -82,7 +111,57 @@ def epochs_of(net: TimingNetwork) -> Epochs:
         ep = np.searchsorted(starts[r], np.arange(len(late)), side="right")
         if len(late):
             span = max(span, float((late - rel_hi[ep]).max()))
-    return Epochs(starts, rel_lo, rel_hi, span + 1.0 + KEY_MARGIN)
+    refs = tuple(
+        ref for e in range(len(full) + 1) if (ref := _references(net, e)) is not None
+    )
+    return Epochs(starts, rel_lo, rel_hi, span + 1.0 + KEY_MARGIN, refs)
+
+
+def _references(net: TimingNetwork, epoch: int) -> References | None:
+    """The reference events of ``epoch`` and its bound table; ``None`` when the epoch holds no
+    barrier but the all-robot ones at its ends (its start alone is then the epoch key)."""
+    full = net.full_barriers
+    origin = None if epoch == 0 else full[epoch - 1]
+    nxt = full[epoch] if epoch < len(full) else None
+    start = {r: 0 if origin is None else net.barpos[origin][r] + 1 for r in net.robots}
+    top = {r: len(net.chains[r]) if nxt is None else net.barpos[nxt][r] + 1 for r in net.robots}
+    inner = [
+        b for b in net.order
+        if b != nxt and all(start[r] <= s < top[r] for r, s in net.barpos[b].items())
+    ]
+    if not inner:
+        return None
+    g, nodes = net._epoch_graph(origin, start)
+    chain_pos: dict[str, IntArray] = {}
+    chain_node: dict[str, IntArray] = {}
+    for r in net.robots:
+        steps = [int(s) for s in net._bar_steps[r] if start[r] <= s < top[r]]
+        pts = sorted({start[r], top[r], *steps, *(s + 1 for s in steps)})
+        found = [nodes.find(r, float(p)) for p in pts]
+        # The graph has a node at every stand's two ends and at the stretch's ends: a position
+        # between two neighbours lies on one chain edge, whose band the prefix sums give.
+        if any(v is None for v in found):
+            raise AssertionError(f"drift analysis: {r}'s chain is not in the epoch's graph")
+        chain_pos[r] = np.array(pts, dtype=np.int64)
+        chain_node[r] = np.array(found, dtype=np.int64)
+    ref_nodes = [0, *(nodes.release[b] for b in inner)]
+    owners = (frozenset(net.robots), *(frozenset(net.participants[b]) for b in inner))
+    return References(epoch, g.bounds, chain_pos, chain_node, np.array(ref_nodes, dtype=np.int64), owners)
+
+
+@dataclass(frozen=True)
+class ReferenceKeys:
+    """One robot's pieces that touch epoch :attr:`References.epoch`, ``first`` to
+    ``first + lo.shape[1]``, timed from each reference event ``R`` of it (a row per reference):
+    ``lo`` bounds ``t(entry) - t(R)`` from below, ``hi`` bounds ``t(exit) - t(R)`` from above
+    (``-inf``: the entry lies in an earlier epoch; ``inf``: the rest), both non-decreasing
+    along each row.  ``inside``: the piece lies within the epoch (only those are pruned)."""
+
+    refs: References
+    first: int
+    lo: FloatArray
+    hi: FloatArray
+    inside: npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -92,7 +171,8 @@ class Windows:
     ``early``/``late``: earliest entry and latest exit in show time (``inf``: the rest lasts for
     ever); ``key_lo``/``key_hi``: the same events as epoch keys (epoch times
     :attr:`Epochs.width`, plus the offset from the epoch's release); ``epoch_lo``/``epoch_hi``:
-    the epochs of entry and exit (the rest: the last epoch).
+    the epochs of entry and exit (the rest: the last epoch); ``references``: the pieces' times
+    from the reference events of each epoch that has some (:class:`ReferenceKeys`).
     """
 
     early: FloatArray
@@ -101,6 +181,7 @@ class Windows:
     key_hi: FloatArray
     epoch_lo: IntArray
     epoch_hi: IntArray
+    references: tuple[ReferenceKeys, ...] = ()
 
 
 def piece_windows(m: RobotPieces, net: TimingNetwork, epochs: Epochs) -> Windows:
@@ -116,7 +197,96 @@ def piece_windows(m: RobotPieces, net: TimingNetwork, epochs: Epochs) -> Windows
     key_lo = e1 * epochs.width + (early - epochs.release_lo[e1])
     key_hi = np.where(forever, np.inf, e2 * epochs.width + (late_b[p2] - epochs.release_hi[e2]))
     e2 = np.where(forever, epochs.count - 1, e2)
-    return Windows(early, late, key_lo, key_hi, e1, e2)
+    refs = tuple(
+        _reference_keys(name, net, ref, p1, p2, forever, e1, e2) for ref in epochs.references
+    )
+    return Windows(early, late, key_lo, key_hi, e1, e2, tuple(k for k in refs if k is not None))
+
+
+def _reference_keys(
+    robot: str, net: TimingNetwork, ref: References,
+    p1: IntArray, p2: IntArray, forever: npt.NDArray[np.bool_], e1: IntArray, e2: IntArray,
+) -> ReferenceKeys | None:
+    """``robot``'s pieces touching ``ref``'s epoch timed from its reference events.
+
+    A chain position ``p`` between two graph nodes ``a`` (at or before it) and ``b`` (at or
+    after it) happens at ``t_a + d(a..p) = t_b - d(p..b)``, both stretches within their bands
+    and ``table[u, v] >= t_v - t_u``, so for a reference ``R``
+
+        t_p - t_R <= min(table[R, a] + hi(a..p), table[R, b] - lo(p..b))
+        t_p - t_R >= max(lo(a..p) - table[a, R], -hi(p..b) - table[b, R]).
+
+    The exact bounds grow along the chain; the table's, summed in another order, only up to
+    rounding, so the rows are made monotone by a running maximum (upper bounds, from the left)
+    and minimum (lower bounds, from the right): both only widen them.
+    """
+    e = ref.epoch
+    touch = np.flatnonzero((e1 <= e) & (e2 >= e))
+    if touch.size == 0:
+        return None
+    i0, i1 = int(touch[0]), int(touch[-1]) + 1
+    pos, node = ref.chain_pos[robot], ref.chain_node[robot]
+    table, refs = ref.table, ref.nodes
+    plo, phi = net._plo[robot], net._phi[robot]
+
+    def bounds(p: IntArray) -> tuple[FloatArray, FloatArray]:
+        k = np.clip(np.searchsorted(pos, p, side="right") - 1, 0, len(pos) - 1)
+        kk = np.where(pos[k] == p, k, np.minimum(k + 1, len(pos) - 1))
+        pa, pb = pos[k], pos[kk]
+        a, b = node[k], node[kk]
+        lo1, hi1 = plo[p] - plo[pa], phi[p] - phi[pa]
+        lo2, hi2 = plo[pb] - plo[p], phi[pb] - phi[p]
+        upper = np.minimum(table[refs][:, a] + hi1, table[refs][:, b] - lo2)
+        lower = np.maximum(lo1 - table[a][:, refs].T, -hi2 - table[b][:, refs].T)
+        return lower, upper
+
+    q1, q2 = p1[i0:i1], p2[i0:i1]
+    ent_in = e1[i0:i1] == e
+    # The exit of a stand at the epoch's closing barrier is its release, a node of the graph.
+    ext_in = ~forever[i0:i1] & ((e2[i0:i1] == e) | (q2 <= pos[-1]))
+    lo = np.full((len(refs), i1 - i0), -np.inf)
+    hi = np.full((len(refs), i1 - i0), np.inf)
+    if ent_in.any():
+        lo[:, ent_in] = bounds(q1[ent_in])[0]
+    if ext_in.any():
+        hi[:, ext_in] = bounds(q2[ext_in])[1]
+    lo = np.minimum.accumulate(lo[:, ::-1], axis=1)[:, ::-1]
+    hi = np.maximum.accumulate(hi, axis=1)
+    inside = ent_in & (e2[i0:i1] == e) & ~forever[i0:i1]
+    return ReferenceKeys(ref, i0, lo, hi, inside)
+
+
+def partner_ranges(a: str, wa: Windows, b: str, wb: Windows) -> tuple[IntArray, IntArray]:
+    """For each piece of ``a``, the range ``[lo, hi)`` of ``b``'s pieces it may overlap: those
+    whose show-time windows, epoch keys and times from every reference event on ``a``'s or
+    ``b``'s chain (of the epoch both lie in) leave room for an overlap, by more than
+    :data:`KEY_MARGIN` for the keys.  Each test keeps a range (windows and keys grow along the
+    chain), so together they keep one."""
+    jlo = np.maximum(
+        np.searchsorted(wb.late, wa.early, side="right"),
+        np.searchsorted(wb.key_hi, wa.key_lo - KEY_MARGIN, side="right"),
+    )
+    jhi = np.minimum(
+        np.searchsorted(wb.early, wa.late, side="left"),
+        np.searchsorted(wb.key_lo, wa.key_hi + KEY_MARGIN, side="left"),
+    )
+    by_epoch = {k.refs.epoch: k for k in wb.references}
+    for ka in wa.references:
+        kb = by_epoch.get(ka.refs.epoch)
+        if kb is None or not ka.inside.any():
+            continue
+        rows = [i for i, owners in enumerate(ka.refs.owners) if a in owners or b in owners]
+        ia = np.flatnonzero(ka.inside)
+        lo_a, hi_a = ka.lo[rows][:, ia], ka.hi[rows][:, ia]
+        lo_e = np.zeros(len(ia), dtype=np.int64)
+        hi_e = np.full(len(ia), kb.lo.shape[1], dtype=np.int64)
+        for k, r in enumerate(rows):
+            lo_e = np.maximum(lo_e, np.searchsorted(kb.hi[r], lo_a[k] - KEY_MARGIN, side="right"))
+            hi_e = np.minimum(hi_e, np.searchsorted(kb.lo[r], hi_a[k] + KEY_MARGIN, side="left"))
+        at = ka.first + ia
+        jlo[at] = np.maximum(jlo[at], kb.first + lo_e)
+        jhi[at] = np.minimum(jhi[at], kb.first + hi_e)
+    return jlo, jhi
 
 
 def meeting_pairs(
