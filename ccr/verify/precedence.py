@@ -40,9 +40,8 @@ a barrier is ``max_gap(arrival, release)``) exactly, and in practice in polynomi
    bounds' quality; only the time depends on it (exponential in the worst case: the exact
    problem is disjunctive).
 
-The bound table costs O(n^2) for ``n`` events (numpy steps, one per anti-diagonal of the
-table); a question costs one simulation of ``x``'s ancestors per partial path the search
-examines.
+The bound table costs O(n^2) for ``n`` events (a Python loop per pair on the exact side); a
+question costs one simulation of ``x``'s ancestors per partial path the search examines.
 """
 
 from __future__ import annotations
@@ -146,51 +145,46 @@ class PrecedenceGraph:
 def gap_bounds(g: PrecedenceGraph) -> FloatArray:
     """``U[u, v] >= max over all durations of (t_v - t_u)`` for every pair (module docstring, 2).
 
-    Entry ``(u, v)`` depends on entries ``(q, v)`` for the inputs ``q`` of ``u`` (``v`` an ancestor
-    of ``u``) or ``(u, p)`` for the inputs ``p`` of ``v`` (otherwise): with ``depth`` the longest
-    edge count from a root, on entries of smaller ``depth(u) + depth(v)``.  So the table is filled
-    by anti-diagonals of that sum, each in one vectorised step over padded input lists (padding:
-    a row of ``+inf`` for the minima, a column of ``-inf`` for the maxima).  Every entry is the
-    same float expression of the same operands as in the row-by-row recurrence (a sum, then an
-    exact min or max), so the table is bit for bit the same whatever the order.
+    Rows in topological order: the ancestors' entries of row ``u`` come from the rows of ``u``'s
+    inputs (vectorised), the others by a longest-path pass along the row.  The pass is the
+    table's cost (a network asks for a table per question of the drift bisection), so it runs
+    over a list made once per graph, with the single input of a chain event written out (most
+    events have one): each entry is still ``max over inputs of (row[p] + hi)``, the same floats.
     """
     n = g.n
+    order = g.order
+    anc = g.anc
     preds = g.preds
-    width = max(1, max((len(e) for e in preds), default=0))
-    src = np.full((n, width), n, dtype=np.int64)
-    lo = np.zeros((n, width))
-    hi = np.zeros((n, width))
-    depth = np.zeros(n, dtype=np.int64)
-    for v in g.order:
+    table = np.full((n, n), -np.inf)
+    along: list[tuple[int, int, float, list[tuple[int, float]] | None]] = []
+    for v in order:
         edges = preds[v]
-        if edges:
-            k = len(edges)
-            src[v, :k] = [p for p, _, _ in edges]
-            lo[v, :k] = [e[1] for e in edges]
-            hi[v, :k] = [e[2] for e in edges]
-            depth[v] = 1 + int(depth[src[v, :k]].max())
-    table = np.empty((n + 1, n + 1))
-    table[n, :] = np.inf
-    table[:, n] = -np.inf
-    level = (depth[:, None] + depth[None, :]).ravel()
-    flat = np.argsort(level, kind="stable")
-    cuts = np.searchsorted(level[flat], np.arange(int(level.max(initial=0)) + 2))
-    u_all, v_all = flat // n, flat % n
-    is_anc = g.anc.ravel()[flat]
-    for s in range(len(cuts) - 1):
-        sl = slice(int(cuts[s]), int(cuts[s + 1]))
-        u, v, a = u_all[sl], v_all[sl], is_anc[sl]
-        ua, va = u[a], v[a]
-        if ua.size:
-            table[ua, va] = (table[src[ua], va[:, None]] - lo[ua]).min(axis=1)
-        f = ~a & (u != v)
-        uf, vf = u[f], v[f]
-        if uf.size:
-            table[uf, vf] = (table[uf[:, None], src[vf]] + hi[vf]).max(axis=1)
-        d = u == v
-        table[u[d], u[d]] = 0.0
-    out: FloatArray = table[:n, :n].copy()
-    return out
+        if len(edges) == 1:
+            along.append((v, edges[0][0], edges[0][2], None))
+        else:
+            along.append((v, -1, 0.0, [(p, hi) for p, _, hi in edges]))
+    for u in order:
+        edges = preds[u]
+        # The origin has no inputs; its row is all exact (longest hi paths).
+        if len(edges) == 1:
+            row = (table[edges[0][0]] - edges[0][1]).tolist()
+        elif edges:
+            rows = table[[q for q, _, _ in edges]] - np.array([lo for _, lo, _ in edges])[:, None]
+            row = rows.min(axis=0).tolist()
+        else:
+            row = [-np.inf] * n
+        row[u] = 0.0
+        skip = anc[u].tolist()
+        skip[u] = True
+        for v, p, hi, inputs in along:
+            if skip[v]:
+                continue
+            if inputs is None:
+                row[v] = row[p] + hi
+            else:
+                row[v] = max([row[q] + h for q, h in inputs])
+        table[u] = row
+    return table
 
 
 def max_gap(g: PrecedenceGraph, x: int, y: int) -> float:

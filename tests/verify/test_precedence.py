@@ -126,9 +126,9 @@ def test_gap_bounds_between_positions_are_sound(net: TimingNetwork, data: st.Dat
 
 
 def reference_gap_bounds(g: PrecedenceGraph) -> np.ndarray:
-    """The bound table as ``gap_bounds`` computed it before it was vectorised: row by row in
-    topological order, the ancestors' entries from the rows of the inputs, the others by a
-    longest-path pass along the row (the oracle of the vectorised table)."""
+    """The bound table as ``gap_bounds`` computed it before its pass along the row was written
+    out per input (the oracle of the faster table): row by row in topological order, the
+    ancestors' entries from the rows of the inputs, the others by a longest-path pass."""
     n = g.n
     table = np.full((n, n), -np.inf)
     order = g.order
@@ -165,14 +165,14 @@ def random_dags(draw: st.DrawFn) -> PrecedenceGraph:
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(random_dags())
-def test_vectorised_gap_bounds_equal_the_row_by_row_table(g: PrecedenceGraph) -> None:
-    """Bit for bit: the anti-diagonal order computes each entry from the same operands."""
+def test_gap_bounds_equal_the_old_table(g: PrecedenceGraph) -> None:
+    """Bit for bit: each entry is the same float expression of the same operands."""
     assert np.array_equal(gap_bounds(g), reference_gap_bounds(g))
 
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pairwise_networks(), st.data())
-def test_vectorised_gap_bounds_on_the_networks_graphs(net: TimingNetwork, data: st.DataObject) -> None:
+def test_gap_bounds_equal_the_old_table_on_the_networks_graphs(net: TimingNetwork, data: st.DataObject) -> None:
     """The graphs the network builds: a stretch's whole graph and a question's causal past."""
     r = data.draw(st.sampled_from(net.robots))
     x: PosEvent = (r, float(data.draw(st.integers(0, len(net.chains[r])))))

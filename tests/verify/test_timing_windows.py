@@ -41,7 +41,9 @@ def test_pruned_pairs_cannot_overlap(layout: Layout, clearance: float) -> None:
         for arr in (w.early, w.late, w.key_lo, w.key_hi):
             assert bool(np.all(np.diff(arr[np.isfinite(arr)]) >= 0.0)), r
         for k in w.references:
-            assert bool(np.all(np.diff(k.lo, axis=1) >= 0.0)) and bool(np.all(np.diff(k.hi, axis=1) >= 0.0)), r
+            for row in range(len(k.refs.nodes)):
+                for arr in k.row(row):
+                    assert bool(np.all(np.diff(arr[np.isfinite(arr)]) >= 0.0)), (r, row)
     meeting = set(meeting_pairs(robots, windows, epochs, names))
     for a, b in itertools.combinations(names, 2):
         ma, mb, wa, wb = robots[a], robots[b], windows[a], windows[b]

@@ -151,17 +151,38 @@ def _references(net: TimingNetwork, epoch: int) -> References | None:
 
 @dataclass(frozen=True)
 class ReferenceKeys:
-    """One robot's pieces that touch epoch :attr:`References.epoch`, ``first`` to
-    ``first + lo.shape[1]``, timed from each reference event ``R`` of it (a row per reference):
-    ``lo`` bounds ``t(entry) - t(R)`` from below, ``hi`` bounds ``t(exit) - t(R)`` from above
-    (``-inf``: the entry lies in an earlier epoch; ``inf``: the rest), both non-decreasing
-    along each row.  ``inside``: the piece lies within the epoch (only those are pruned)."""
+    """One robot's pieces that touch epoch :attr:`References.epoch`, ``first`` to ``first + n``,
+    ready to be timed from each reference event of it (:meth:`row`): for the entry of each piece
+    and for its exit, the graph nodes ``a`` and ``b`` around it and the bands from ``a`` to it
+    and from it to ``b``.  ``entry_in``: the entry lies in the epoch (else it lies before);
+    ``exit_in``: the exit lies in the graph (else the piece is the rest); ``inside``: the piece
+    lies within the epoch (only those are pruned).  Rows are computed when a pair asks, one at
+    a time: a table of every reference against every piece would grow with their product."""
 
     refs: References
     first: int
-    lo: FloatArray
-    hi: FloatArray
     inside: npt.NDArray[np.bool_]
+    entry_in: npt.NDArray[np.bool_]
+    exit_in: npt.NDArray[np.bool_]
+    #: Entries: nodes a, b and the bands lo(a..p), hi(p..b); exits: nodes a, b, hi(a..p), lo(p..b).
+    entry: tuple[IntArray, IntArray, FloatArray, FloatArray]
+    exit: tuple[IntArray, IntArray, FloatArray, FloatArray]
+
+    def row(self, k: int) -> tuple[FloatArray, FloatArray]:
+        """``(lo, hi)`` for reference ``k``: ``lo`` bounds ``t(entry) - t(R)`` from below
+        (``-inf``: an entry in an earlier epoch), ``hi`` bounds ``t(exit) - t(R)`` from above
+        (``inf``: the rest), both non-decreasing along the chain (:func:`_reference_keys`)."""
+        table, r = self.refs.table, int(self.refs.nodes[k])
+        n = len(self.inside)
+        lo = np.full(n, -np.inf)
+        hi = np.full(n, np.inf)
+        a, b, lo1, hi2 = self.entry
+        lo[self.entry_in] = np.maximum(lo1 - table[a, r], -hi2 - table[b, r])
+        a, b, hi1, lo2 = self.exit
+        hi[self.exit_in] = np.minimum(table[r, a] + hi1, table[r, b] - lo2)
+        lo = np.minimum.accumulate(lo[::-1])[::-1]
+        hi = np.maximum.accumulate(hi)
+        return lo, hi
 
 
 @dataclass(frozen=True)
@@ -207,7 +228,7 @@ def _reference_keys(
     robot: str, net: TimingNetwork, ref: References,
     p1: IntArray, p2: IntArray, forever: npt.NDArray[np.bool_], e1: IntArray, e2: IntArray,
 ) -> ReferenceKeys | None:
-    """``robot``'s pieces touching ``ref``'s epoch timed from its reference events.
+    """``robot``'s pieces touching ``ref``'s epoch, to be timed from its reference events.
 
     A chain position ``p`` between two graph nodes ``a`` (at or before it) and ``b`` (at or
     after it) happens at ``t_a + d(a..p) = t_b - d(p..b)``, both stretches within their bands
@@ -217,8 +238,8 @@ def _reference_keys(
         t_p - t_R >= max(lo(a..p) - table[a, R], -hi(p..b) - table[b, R]).
 
     The exact bounds grow along the chain; the table's, summed in another order, only up to
-    rounding, so the rows are made monotone by a running maximum (upper bounds, from the left)
-    and minimum (lower bounds, from the right): both only widen them.
+    rounding, so :meth:`ReferenceKeys.row` makes them monotone by a running maximum (upper
+    bounds, from the left) and minimum (lower bounds, from the right): both only widen them.
     """
     e = ref.epoch
     touch = np.flatnonzero((e1 <= e) & (e2 >= e))
@@ -226,34 +247,22 @@ def _reference_keys(
         return None
     i0, i1 = int(touch[0]), int(touch[-1]) + 1
     pos, node = ref.chain_pos[robot], ref.chain_node[robot]
-    table, refs = ref.table, ref.nodes
     plo, phi = net._plo[robot], net._phi[robot]
 
-    def bounds(p: IntArray) -> tuple[FloatArray, FloatArray]:
-        k = np.clip(np.searchsorted(pos, p, side="right") - 1, 0, len(pos) - 1)
-        kk = np.where(pos[k] == p, k, np.minimum(k + 1, len(pos) - 1))
+    def around(p: IntArray) -> tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        k = np.searchsorted(pos, p, side="right") - 1
+        kk = np.where(pos[k] == p, k, k + 1)
         pa, pb = pos[k], pos[kk]
-        a, b = node[k], node[kk]
-        lo1, hi1 = plo[p] - plo[pa], phi[p] - phi[pa]
-        lo2, hi2 = plo[pb] - plo[p], phi[pb] - phi[p]
-        upper = np.minimum(table[refs][:, a] + hi1, table[refs][:, b] - lo2)
-        lower = np.maximum(lo1 - table[a][:, refs].T, -hi2 - table[b][:, refs].T)
-        return lower, upper
+        return node[k], node[kk], plo[p] - plo[pa], phi[p] - phi[pa], plo[pb] - plo[p], phi[pb] - phi[p]
 
     q1, q2 = p1[i0:i1], p2[i0:i1]
-    ent_in = e1[i0:i1] == e
+    entry_in = e1[i0:i1] == e
     # The exit of a stand at the epoch's closing barrier is its release, a node of the graph.
-    ext_in = ~forever[i0:i1] & ((e2[i0:i1] == e) | (q2 <= pos[-1]))
-    lo = np.full((len(refs), i1 - i0), -np.inf)
-    hi = np.full((len(refs), i1 - i0), np.inf)
-    if ent_in.any():
-        lo[:, ent_in] = bounds(q1[ent_in])[0]
-    if ext_in.any():
-        hi[:, ext_in] = bounds(q2[ext_in])[1]
-    lo = np.minimum.accumulate(lo[:, ::-1], axis=1)[:, ::-1]
-    hi = np.maximum.accumulate(hi, axis=1)
-    inside = ent_in & (e2[i0:i1] == e) & ~forever[i0:i1]
-    return ReferenceKeys(ref, i0, lo, hi, inside)
+    exit_in = ~forever[i0:i1] & ((e2[i0:i1] == e) | (q2 <= pos[-1]))
+    ea, eb, lo1, _, _, hi2 = around(q1[entry_in])
+    xa, xb, _, hi1, lo2, _ = around(q2[exit_in])
+    inside = entry_in & (e2[i0:i1] == e) & ~forever[i0:i1]
+    return ReferenceKeys(ref, i0, inside, entry_in, exit_in, (ea, eb, lo1, hi2), (xa, xb, hi1, lo2))
 
 
 def partner_ranges(a: str, wa: Windows, b: str, wb: Windows) -> tuple[IntArray, IntArray]:
@@ -277,12 +286,13 @@ def partner_ranges(a: str, wa: Windows, b: str, wb: Windows) -> tuple[IntArray, 
             continue
         rows = [i for i, owners in enumerate(ka.refs.owners) if a in owners or b in owners]
         ia = np.flatnonzero(ka.inside)
-        lo_a, hi_a = ka.lo[rows][:, ia], ka.hi[rows][:, ia]
         lo_e = np.zeros(len(ia), dtype=np.int64)
-        hi_e = np.full(len(ia), kb.lo.shape[1], dtype=np.int64)
-        for k, r in enumerate(rows):
-            lo_e = np.maximum(lo_e, np.searchsorted(kb.hi[r], lo_a[k] - KEY_MARGIN, side="right"))
-            hi_e = np.minimum(hi_e, np.searchsorted(kb.lo[r], hi_a[k] + KEY_MARGIN, side="left"))
+        hi_e = np.full(len(ia), len(kb.inside), dtype=np.int64)
+        for r in rows:
+            lo_a, hi_a = ka.row(r)
+            lo_b, hi_b = kb.row(r)
+            lo_e = np.maximum(lo_e, np.searchsorted(hi_b, lo_a[ia] - KEY_MARGIN, side="right"))
+            hi_e = np.minimum(hi_e, np.searchsorted(lo_b, hi_a[ia] + KEY_MARGIN, side="left"))
         at = ka.first + ia
         jlo[at] = np.maximum(jlo[at], kb.first + lo_e)
         jhi[at] = np.minimum(jhi[at], kb.first + hi_e)
