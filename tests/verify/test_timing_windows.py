@@ -10,16 +10,26 @@ their releases, :func:`~ccr.verify.timing.windows.partner_ranges`) and the final
 from __future__ import annotations
 
 import itertools
+import sys
+from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ccr.verify.timing import build_network
+import ccr.verify.timing.windows as windows_module
+from ccr.compile import compile_source
+from ccr.verify.timing import analyze_timing, build_network
 from ccr.verify.timing.pieces import robot_pieces
 from ccr.verify.timing.windows import KEY_MARGIN, Windows, epochs_of, meeting_pairs, partner_ranges, piece_windows
 from tests.scripts_gen import examples
 from tests.verify.test_timing_replay import Layout, build, layouts
+
+# The show generators of the benchmarks (benchmarks/ is a folder of scripts, not a package).
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+
+from bench_barriers import pairwise_source
 
 
 def _key_meet(wa: Windows, i: int, wb: Windows, j: int) -> bool:
@@ -122,3 +132,17 @@ def test_a_pairwise_synchronize_separates_its_robots() -> None:
     assert pruned  # 2 s of drift either way before the barrier, 0.4 s after it
     for i, j in pruned:
         assert net.can_overlap("A", robots["A"].pieces[i].span, "B", robots["B"].pieces[j].span) is None
+
+
+@pytest.mark.parametrize(("robots", "instructions", "barriers"), [(4, 40, 5)])
+def test_references_change_no_finding(monkeypatch: pytest.MonkeyPatch, robots: int, instructions: int, barriers: int) -> None:
+    """A crowded show with pairwise barriers only: the same diagnostics and summary with and
+    without the reference keys, from fewer candidates."""
+    plan = compile_source(pairwise_source(robots, instructions, barriers), "pairwise.py").plan
+    assert plan is not None
+    with_refs = analyze_timing(plan)
+    monkeypatch.setattr(windows_module, "_references", lambda *_: None)
+    without = analyze_timing(plan)
+    assert repr(with_refs.diagnostics) == repr(without.diagnostics)
+    assert with_refs.summary_lines() == without.summary_lines()
+    assert with_refs.stats["candidates"] < without.stats["candidates"]
