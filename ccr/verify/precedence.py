@@ -146,22 +146,43 @@ def gap_bounds(g: PrecedenceGraph) -> FloatArray:
     """``U[u, v] >= max over all durations of (t_v - t_u)`` for every pair (module docstring, 2).
 
     Rows in topological order: the ancestors' entries of row ``u`` come from the rows of ``u``'s
-    inputs (vectorised), the others by a longest-path pass along the row.
+    inputs (vectorised), the others by a longest-path pass along the row.  The pass is the
+    table's cost (a network asks for a table per question of the drift bisection), so it runs
+    over a list made once per graph, with the single input of a chain event written out (most
+    events have one): each entry is still ``max over inputs of (row[p] + hi)``, the same floats.
     """
     n = g.n
-    table = np.full((n, n), -np.inf)
     order = g.order
     anc = g.anc
+    preds = g.preds
+    table = np.full((n, n), -np.inf)
+    along: list[tuple[int, int, float, list[tuple[int, float]] | None]] = []
+    for v in order:
+        edges = preds[v]
+        if len(edges) == 1:
+            along.append((v, edges[0][0], edges[0][2], None))
+        else:
+            along.append((v, -1, 0.0, [(p, hi) for p, _, hi in edges]))
     for u in order:
-        edges = g.preds[u]
+        edges = preds[u]
         # The origin has no inputs; its row is all exact (longest hi paths).
-        row = np.min([table[q] - lo for q, lo, _ in edges], axis=0).tolist() if edges else [-np.inf] * n
+        if len(edges) == 1:
+            row = (table[edges[0][0]] - edges[0][1]).tolist()
+        elif edges:
+            rows = table[[q for q, _, _ in edges]] - np.array([lo for _, lo, _ in edges])[:, None]
+            row = rows.min(axis=0).tolist()
+        else:
+            row = [-np.inf] * n
         row[u] = 0.0
-        is_anc = anc[u].tolist()
-        for v in order:
-            if v == u or is_anc[v]:
+        skip = anc[u].tolist()
+        skip[u] = True
+        for v, p, hi, inputs in along:
+            if skip[v]:
                 continue
-            row[v] = max(row[p] + hi for p, _, hi in g.preds[v])
+            if inputs is None:
+                row[v] = row[p] + hi
+            else:
+                row[v] = max([row[q] + h for q, h in inputs])
         table[u] = row
     return table
 

@@ -36,7 +36,17 @@ from ccr.verify.footprint import FloatArray
 from ccr.verify.stn import TimingNetwork
 from ccr.verify.timing.pieces import RobotPieces
 
-__all__ = ["KEY_MARGIN", "Epochs", "Windows", "epochs_of", "meeting_pairs", "piece_windows"]
+__all__ = [
+    "KEY_MARGIN",
+    "Epochs",
+    "ReferenceKeys",
+    "References",
+    "Windows",
+    "epochs_of",
+    "meeting_pairs",
+    "partner_ranges",
+    "piece_windows",
+]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -44,6 +54,23 @@ IntArray = npt.NDArray[np.int64]
 #: search may place a release up to 1e-7 s after its last arrival per barrier, and float sums
 #: differ by far less; a millisecond keeps every pair an exact query could accept.
 KEY_MARGIN = 1e-3
+
+
+@dataclass(frozen=True)
+class References:
+    """The reference events of one epoch that holds barriers of some robots only, with the bound
+    table of the epoch's precedence graph (:func:`~ccr.verify.precedence.gap_bounds`):
+    ``table[u, v] >= t_v - t_u`` under every admissible timing."""
+
+    epoch: int
+    table: FloatArray
+    #: The graph's nodes in each robot's chain, in chain order: positions and node numbers.
+    chain_pos: dict[str, IntArray]
+    chain_node: dict[str, IntArray]
+    #: The reference events (the epoch's start and every release in it), as graph nodes, and
+    #: the robots whose chain holds each (the start: everyone).
+    nodes: IntArray
+    owners: tuple[frozenset[str], ...]
 
 
 @dataclass(frozen=True)
@@ -58,6 +85,8 @@ class Epochs:
     release_hi: FloatArray
     #: Key spacing between epochs: more than any offset within an epoch, plus the margin.
     width: float
+    #: The epochs with barriers of some robots only: their reference events.
+    references: tuple[References, ...] = ()
 
     @property
     def count(self) -> int:
@@ -82,7 +111,78 @@ def epochs_of(net: TimingNetwork) -> Epochs:
         ep = np.searchsorted(starts[r], np.arange(len(late)), side="right")
         if len(late):
             span = max(span, float((late - rel_hi[ep]).max()))
-    return Epochs(starts, rel_lo, rel_hi, span + 1.0 + KEY_MARGIN)
+    refs = tuple(
+        ref for e in range(len(full) + 1) if (ref := _references(net, e)) is not None
+    )
+    return Epochs(starts, rel_lo, rel_hi, span + 1.0 + KEY_MARGIN, refs)
+
+
+def _references(net: TimingNetwork, epoch: int) -> References | None:
+    """The reference events of ``epoch`` and its bound table; ``None`` when the epoch holds no
+    barrier but the all-robot ones at its ends (its start alone is then the epoch key)."""
+    full = net.full_barriers
+    origin = None if epoch == 0 else full[epoch - 1]
+    nxt = full[epoch] if epoch < len(full) else None
+    start = {r: 0 if origin is None else net.barpos[origin][r] + 1 for r in net.robots}
+    top = {r: len(net.chains[r]) if nxt is None else net.barpos[nxt][r] + 1 for r in net.robots}
+    inner = [
+        b for b in net.order
+        if b != nxt and all(start[r] <= s < top[r] for r, s in net.barpos[b].items())
+    ]
+    if not inner:
+        return None
+    g, nodes = net._epoch_graph(origin, start)
+    chain_pos: dict[str, IntArray] = {}
+    chain_node: dict[str, IntArray] = {}
+    for r in net.robots:
+        steps = [int(s) for s in net._bar_steps[r] if start[r] <= s < top[r]]
+        pts = sorted({start[r], top[r], *steps, *(s + 1 for s in steps)})
+        found = [nodes.find(r, float(p)) for p in pts]
+        # The graph has a node at every stand's two ends and at the stretch's ends: a position
+        # between two neighbours lies on one chain edge, whose band the prefix sums give.
+        if any(v is None for v in found):
+            raise AssertionError(f"drift analysis: {r}'s chain is not in the epoch's graph")
+        chain_pos[r] = np.array(pts, dtype=np.int64)
+        chain_node[r] = np.array(found, dtype=np.int64)
+    ref_nodes = [0, *(nodes.release[b] for b in inner)]
+    owners = (frozenset(net.robots), *(frozenset(net.participants[b]) for b in inner))
+    return References(epoch, g.bounds, chain_pos, chain_node, np.array(ref_nodes, dtype=np.int64), owners)
+
+
+@dataclass(frozen=True)
+class ReferenceKeys:
+    """One robot's pieces that touch epoch :attr:`References.epoch`, ``first`` to ``first + n``,
+    ready to be timed from each reference event of it (:meth:`row`): for the entry of each piece
+    and for its exit, the graph nodes ``a`` and ``b`` around it and the bands from ``a`` to it
+    and from it to ``b``.  ``entry_in``: the entry lies in the epoch (else it lies before);
+    ``exit_in``: the exit lies in the graph (else the piece is the rest); ``inside``: the piece
+    lies within the epoch (only those are pruned).  Rows are computed when a pair asks, one at
+    a time: a table of every reference against every piece would grow with their product."""
+
+    refs: References
+    first: int
+    inside: npt.NDArray[np.bool_]
+    entry_in: npt.NDArray[np.bool_]
+    exit_in: npt.NDArray[np.bool_]
+    #: Entries: nodes a, b and the bands lo(a..p), hi(p..b); exits: nodes a, b, hi(a..p), lo(p..b).
+    entry: tuple[IntArray, IntArray, FloatArray, FloatArray]
+    exit: tuple[IntArray, IntArray, FloatArray, FloatArray]
+
+    def row(self, k: int) -> tuple[FloatArray, FloatArray]:
+        """``(lo, hi)`` for reference ``k``: ``lo`` bounds ``t(entry) - t(R)`` from below
+        (``-inf``: an entry in an earlier epoch), ``hi`` bounds ``t(exit) - t(R)`` from above
+        (``inf``: the rest), both non-decreasing along the chain (:func:`_reference_keys`)."""
+        table, r = self.refs.table, int(self.refs.nodes[k])
+        n = len(self.inside)
+        lo = np.full(n, -np.inf)
+        hi = np.full(n, np.inf)
+        a, b, lo1, hi2 = self.entry
+        lo[self.entry_in] = np.maximum(lo1 - table[a, r], -hi2 - table[b, r])
+        a, b, hi1, lo2 = self.exit
+        hi[self.exit_in] = np.minimum(table[r, a] + hi1, table[r, b] - lo2)
+        lo = np.minimum.accumulate(lo[::-1])[::-1]
+        hi = np.maximum.accumulate(hi)
+        return lo, hi
 
 
 @dataclass(frozen=True)
@@ -92,7 +192,8 @@ class Windows:
     ``early``/``late``: earliest entry and latest exit in show time (``inf``: the rest lasts for
     ever); ``key_lo``/``key_hi``: the same events as epoch keys (epoch times
     :attr:`Epochs.width`, plus the offset from the epoch's release); ``epoch_lo``/``epoch_hi``:
-    the epochs of entry and exit (the rest: the last epoch).
+    the epochs of entry and exit (the rest: the last epoch); ``references``: the pieces' times
+    from the reference events of each epoch that has some (:class:`ReferenceKeys`).
     """
 
     early: FloatArray
@@ -101,6 +202,7 @@ class Windows:
     key_hi: FloatArray
     epoch_lo: IntArray
     epoch_hi: IntArray
+    references: tuple[ReferenceKeys, ...] = ()
 
 
 def piece_windows(m: RobotPieces, net: TimingNetwork, epochs: Epochs) -> Windows:
@@ -116,7 +218,85 @@ def piece_windows(m: RobotPieces, net: TimingNetwork, epochs: Epochs) -> Windows
     key_lo = e1 * epochs.width + (early - epochs.release_lo[e1])
     key_hi = np.where(forever, np.inf, e2 * epochs.width + (late_b[p2] - epochs.release_hi[e2]))
     e2 = np.where(forever, epochs.count - 1, e2)
-    return Windows(early, late, key_lo, key_hi, e1, e2)
+    refs = tuple(
+        _reference_keys(name, net, ref, p1, p2, forever, e1, e2) for ref in epochs.references
+    )
+    return Windows(early, late, key_lo, key_hi, e1, e2, tuple(k for k in refs if k is not None))
+
+
+def _reference_keys(
+    robot: str, net: TimingNetwork, ref: References,
+    p1: IntArray, p2: IntArray, forever: npt.NDArray[np.bool_], e1: IntArray, e2: IntArray,
+) -> ReferenceKeys | None:
+    """``robot``'s pieces touching ``ref``'s epoch, to be timed from its reference events.
+
+    A chain position ``p`` between two graph nodes ``a`` (at or before it) and ``b`` (at or
+    after it) happens at ``t_a + d(a..p) = t_b - d(p..b)``, both stretches within their bands
+    and ``table[u, v] >= t_v - t_u``, so for a reference ``R``
+
+        t_p - t_R <= min(table[R, a] + hi(a..p), table[R, b] - lo(p..b))
+        t_p - t_R >= max(lo(a..p) - table[a, R], -hi(p..b) - table[b, R]).
+
+    The exact bounds grow along the chain; the table's, summed in another order, only up to
+    rounding, so :meth:`ReferenceKeys.row` makes them monotone by a running maximum (upper
+    bounds, from the left) and minimum (lower bounds, from the right): both only widen them.
+    """
+    e = ref.epoch
+    touch = np.flatnonzero((e1 <= e) & (e2 >= e))
+    if touch.size == 0:
+        return None
+    i0, i1 = int(touch[0]), int(touch[-1]) + 1
+    pos, node = ref.chain_pos[robot], ref.chain_node[robot]
+    plo, phi = net._plo[robot], net._phi[robot]
+
+    def around(p: IntArray) -> tuple[IntArray, IntArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        k = np.searchsorted(pos, p, side="right") - 1
+        kk = np.where(pos[k] == p, k, k + 1)
+        pa, pb = pos[k], pos[kk]
+        return node[k], node[kk], plo[p] - plo[pa], phi[p] - phi[pa], plo[pb] - plo[p], phi[pb] - phi[p]
+
+    q1, q2 = p1[i0:i1], p2[i0:i1]
+    entry_in = e1[i0:i1] == e
+    # The exit of a stand at the epoch's closing barrier is its release, a node of the graph.
+    exit_in = ~forever[i0:i1] & ((e2[i0:i1] == e) | (q2 <= pos[-1]))
+    ea, eb, lo1, _, _, hi2 = around(q1[entry_in])
+    xa, xb, _, hi1, lo2, _ = around(q2[exit_in])
+    inside = entry_in & (e2[i0:i1] == e) & ~forever[i0:i1]
+    return ReferenceKeys(ref, i0, inside, entry_in, exit_in, (ea, eb, lo1, hi2), (xa, xb, hi1, lo2))
+
+
+def partner_ranges(a: str, wa: Windows, b: str, wb: Windows) -> tuple[IntArray, IntArray]:
+    """For each piece of ``a``, the range ``[lo, hi)`` of ``b``'s pieces it may overlap: those
+    whose show-time windows, epoch keys and times from every reference event on ``a``'s or
+    ``b``'s chain (of the epoch both lie in) leave room for an overlap, by more than
+    :data:`KEY_MARGIN` for the keys.  Each test keeps a range (windows and keys grow along the
+    chain), so together they keep one."""
+    jlo = np.maximum(
+        np.searchsorted(wb.late, wa.early, side="right"),
+        np.searchsorted(wb.key_hi, wa.key_lo - KEY_MARGIN, side="right"),
+    )
+    jhi = np.minimum(
+        np.searchsorted(wb.early, wa.late, side="left"),
+        np.searchsorted(wb.key_lo, wa.key_hi + KEY_MARGIN, side="left"),
+    )
+    by_epoch = {k.refs.epoch: k for k in wb.references}
+    for ka in wa.references:
+        kb = by_epoch.get(ka.refs.epoch)
+        if kb is None or not ka.inside.any():
+            continue
+        rows = [i for i, owners in enumerate(ka.refs.owners) if a in owners or b in owners]
+        ia = np.flatnonzero(ka.inside)
+        lo_e = np.zeros(len(ia), dtype=np.int64)
+        hi_e = np.full(len(ia), len(kb.inside), dtype=np.int64)
+        for r in rows:
+            lo_a, hi_a = ka.row(r)
+            lo_b, hi_b = kb.row(r)
+            lo_e = np.maximum(lo_e, np.searchsorted(hi_b, lo_a[ia] - KEY_MARGIN, side="right"))
+            hi_e = np.minimum(hi_e, np.searchsorted(lo_b, hi_a[ia] + KEY_MARGIN, side="left"))
+        at = ka.first + ia
+        jlo[at] = np.maximum(jlo[at], kb.first + lo_e)
+        jhi[at] = np.minimum(jhi[at], kb.first + hi_e)
+    return jlo, jhi
 
 
 def meeting_pairs(
