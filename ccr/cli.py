@@ -57,7 +57,13 @@ MAX_CLEARANCE = 10.0
 MAX_JOBS = 1024
 
 
-def _parser() -> argparse.ArgumentParser:
+#: The commands this module runs itself; the targets' commands register in :func:`_parser`.
+CORE_COMMANDS = ("compile", "verify")
+
+
+def _parser(targets: bool = True) -> argparse.ArgumentParser:
+    """The command line; without ``targets``, only :data:`CORE_COMMANDS` (for a command line that
+    names one of them: the targets' modules, and what they import, are then never loaded)."""
     parser = argparse.ArgumentParser(
         prog="ccr",
         description="CCR: compile and verify CCRScript choreographies for stage robots.",
@@ -102,6 +108,8 @@ def _parser() -> argparse.ArgumentParser:
     _verify_options(ver, "")
     jobs_option(ver, "check robot pairs in N processes")
     ver.add_argument("-q", "--quiet", action="store_true", help="print only diagnostics")
+    if not targets:
+        return parser
     # Target commands register themselves and set `run` (see each target's command module).
     from ccr.targets.annotate.command import add_parser as add_annotate
     from ccr.targets.mcap.command import add_parser as add_mcap
@@ -301,6 +309,8 @@ class CompileJob:
     export_models: bool
     jobs: int = 1
     scheduler: str | None = None
+    #: The plan.json the temporary file will replace: an unchanged recompile copies it.
+    plan_target: str | None = None
 
 
 @dataclass(frozen=True)
@@ -416,22 +426,28 @@ def _child_main(work: Callable[[Job], Outcome], job: Job, sender: Connection) ->
 def _compile_work(job: CompileJob) -> Outcome:
     import warnings
 
-    from ccr.compile import compile_file
-    from ccr.fileio import write_chunks_into
+    from ccr.compile import compile_to_file
     from ccr.optimize import WorkersError, WorkersWarning
     from ccr.progress import TerminalProgress
 
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", WorkersWarning)
-            result = compile_file(
-                job.script,
-                dt=job.dt,
-                cache_dir=job.cache_dir,
-                progress=None if job.quiet else TerminalProgress(),
-                jobs=job.jobs,
-                scheduler=job.scheduler,
-            )
+            # Written here, piece by piece, rather than sent: the text of a big show is hundreds of
+            # megabytes, which a whole string, its pickle and the parent's copy would hold three times.
+            with open(job.plan_file, "wb") as handle:
+                written = compile_to_file(
+                    job.script,
+                    handle,
+                    dt=job.dt,
+                    cache_dir=job.cache_dir,
+                    progress=None if job.quiet else TerminalProgress(),
+                    jobs=job.jobs,
+                    scheduler=job.scheduler,
+                    previous=job.plan_target,
+                    # Verifying needs the plan itself: it is compiled (from the warm caches).
+                    reuse=not job.verify,
+                )
     except WorkersError as exc:
         return Outcome(bad_input=str(exc))
     for seen in caught:  # a slow cluster is the user's to fix: one line, not Python's format
@@ -439,25 +455,16 @@ def _compile_work(job: CompileJob) -> Outcome:
             print(f"ccr: warning: {seen.message}", file=sys.stderr)
         else:
             warnings.showwarning(seen.message, seen.category, seen.filename, seen.lineno)
-    plan = result.plan
-    segs = sum(len(rp.segments) for rp in plan.robots)
-    headline = (
-        f"compiled {plan.source}: {len(plan.robots)} robot{'s' if len(plan.robots) != 1 else ''}, "
-        f"{segs} segments, {len(plan.barriers)} barriers, show time {plan.duration:.2f} s"
-    )
-    # Written here, piece by piece, rather than sent: the text of a big show is hundreds of
-    # megabytes, which a whole string, its pickle and the parent's copy would hold three times.
-    with open(job.plan_file, "wb") as handle:
-        plan_bytes = write_chunks_into(handle, plan.json_chunks())
     outcome = Outcome(
-        plan_bytes=plan_bytes,
-        headline=headline,
-        source=plan.source,
-        duration=plan.duration,
-        diagnostics=tuple(plan.diagnostics),
+        plan_bytes=written.plan_bytes,
+        headline=written.headline,
+        source=written.source,
+        duration=written.duration,
+        diagnostics=written.diagnostics,
     )
     if job.verify:
-        _add_verification(outcome, plan, job.clearance, job.drift, job.export_models, job.jobs)
+        assert written.plan is not None  # reuse=False: always compiled
+        _add_verification(outcome, written.plan, job.clearance, job.drift, job.export_models, job.jobs)
     return outcome
 
 
@@ -540,6 +547,7 @@ def _compile(args: argparse.Namespace) -> int:
             export_models=bool(args.uppaal or args.tchecker),
             jobs=args.jobs,
             scheduler=args.scheduler,
+            plan_target=str(outputs["--out"]),
         )
         outcome = run_in_child(_compile_work, job)
         report = outputs.get("--report")
@@ -625,8 +633,11 @@ def _child_ended(exc: ChildEndedError) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ccr`` console command."""
-    parser = _parser()
-    args = parser.parse_args(argv)
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    # `ccr compile ...` parses the same with or without the targets' subcommands (each subcommand
+    # parses its own arguments); loading those would cost a warm recompile a fifth of its time.
+    parser = _parser(targets=not arguments or arguments[0] not in CORE_COMMANDS)
+    args = parser.parse_args(arguments)
     commands = {"compile": _compile, "verify": _verify_file}
     try:
         command = commands.get(args.command)

@@ -9,6 +9,7 @@ way in another process, and removes them.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import stat
 import tempfile
@@ -16,7 +17,10 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
+
+if TYPE_CHECKING:
+    from hashlib import _Hash as Hash
 
 #: A temporary file whose name carries no process id is treated as abandoned after this long (s).
 STALE_AFTER = 600.0
@@ -94,9 +98,11 @@ def pending_file(path: str | os.PathLike[str]) -> Iterator[PendingFile]:
                 os.unlink(temporary)
 
 
-def write_chunks_into(handle: BinaryIO, chunks: Iterable[str]) -> int:
+def write_chunks_into(handle: BinaryIO, chunks: Iterable[str], digest: Hash | None = None) -> int:
     """Write the text ``chunks`` to ``handle`` as UTF-8, gathered into writes of about a megabyte
-    (fewer system calls); returns the number of bytes written."""
+    (fewer system calls); returns the number of bytes written.  ``digest`` (a :mod:`hashlib`
+    object), if given, is fed the same bytes, so a caller gets the file's hash without reading
+    it back."""
     pending: list[bytes] = []
     size = total = 0
     for chunk in chunks:
@@ -104,11 +110,42 @@ def write_chunks_into(handle: BinaryIO, chunks: Iterable[str]) -> int:
         pending.append(data)
         size += len(data)
         if size >= _WRITE_SIZE:
-            handle.write(b"".join(pending))
+            _write_block(handle, b"".join(pending), digest)
             total += size
             pending, size = [], 0
-    handle.write(b"".join(pending))
+    _write_block(handle, b"".join(pending), digest)
     return total + size
+
+
+def _write_block(handle: BinaryIO, block: bytes, digest: Hash | None) -> None:
+    handle.write(block)
+    if digest is not None:
+        digest.update(block)
+
+
+def copy_if_digest(source: str | os.PathLike[str], handle: BinaryIO, size: int, sha256: str) -> bool:
+    """Copy the file ``source`` into ``handle`` if it has exactly ``size`` bytes whose SHA-256 is
+    ``sha256`` (hex), and say whether it did.
+
+    The hash is taken of the very bytes copied, in one pass, so a file edited, truncated or
+    replaced at any moment is never passed on as the one recorded.  When it returns ``False``,
+    ``handle`` holds a partial copy: the caller truncates it or writes it anew.
+    """
+    digest = hashlib.sha256()
+    copied = 0
+    try:
+        with open(source, "rb") as src:
+            if os.fstat(src.fileno()).st_size != size:
+                return False
+            while block := src.read(_WRITE_SIZE):
+                copied += len(block)
+                if copied > size:
+                    return False
+                digest.update(block)
+                handle.write(block)
+    except OSError:
+        return False
+    return copied == size and digest.hexdigest() == sha256
 
 
 def _mode_for(target: Path) -> int:

@@ -25,7 +25,6 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path as FsPath
 
 from ccr.diagnostics import CODES, Diagnostic, SrcLoc
@@ -160,6 +159,8 @@ def _tree_fingerprint() -> str:
             digest.update(file.name.encode())
             digest.update(file.read_bytes())
     digest.update((package / "defaults.py").read_bytes())
+    from importlib import metadata  # here: importing it costs more than a warm recompile's lookups
+
     try:
         digest.update(metadata.version("ruckig").encode())
     except metadata.PackageNotFoundError:  # a build without its metadata: the code still counts

@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
+from typing import TYPE_CHECKING
 
 from ccr.diagnostics import Diagnostic
 from ccr.ir import Motion, Path, PoseSpec, RobotType, Segment
@@ -34,7 +35,9 @@ from ccr.optimize.paths import (
 )
 from ccr.optimize.profiles import profile_chain_by_segment
 from ccr.progress import NoProgress, Progress
-from ccr.timeline import Timeline
+
+if TYPE_CHECKING:
+    from ccr.timeline import Timeline  # a type only: lowering (and networkx) load where they run
 
 
 @dataclass(frozen=True)
