@@ -435,19 +435,18 @@ def _compile_work(job: CompileJob) -> Outcome:
             warnings.simplefilter("always", WorkersWarning)
             # Written here, piece by piece, rather than sent: the text of a big show is hundreds of
             # megabytes, which a whole string, its pickle and the parent's copy would hold three times.
-            with open(job.plan_file, "wb") as handle:
-                written = compile_to_file(
-                    job.script,
-                    handle,
-                    dt=job.dt,
-                    cache_dir=job.cache_dir,
-                    progress=None if job.quiet else TerminalProgress(),
-                    jobs=job.jobs,
-                    scheduler=job.scheduler,
-                    previous=job.plan_target,
-                    # Verifying needs the plan itself: it is compiled (from the warm caches).
-                    reuse=not job.verify,
-                )
+            written = compile_to_file(
+                job.script,
+                job.plan_file,
+                dt=job.dt,
+                cache_dir=job.cache_dir,
+                progress=None if job.quiet else TerminalProgress(),
+                jobs=job.jobs,
+                scheduler=job.scheduler,
+                previous=job.plan_target,
+                # Verifying needs the plan itself: it is compiled (from the warm caches).
+                reuse=not job.verify,
+            )
     except WorkersError as exc:
         return Outcome(bad_input=str(exc))
     for seen in caught:  # a slow cluster is the user's to fix: one line, not Python's format

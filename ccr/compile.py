@@ -19,7 +19,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, Any
 
 from ccr.defaults import DEFAULT_DT
 from ccr.diagnostics import CCRError, Diagnostic, SrcLoc
@@ -244,7 +244,7 @@ class WrittenPlan:
 
 def compile_to_file(
     path: str | os.PathLike[str],
-    handle: BinaryIO,
+    plan_file: str | os.PathLike[str],
     dt: float = DEFAULT_DT,
     cache_dir: str | os.PathLike[str] | None = None,
     progress: Progress | None = None,
@@ -253,8 +253,9 @@ def compile_to_file(
     previous: str | os.PathLike[str] | None = None,
     reuse: bool = True,
 ) -> WrittenPlan:
-    """Compile the script at ``path`` and write its ``plan.json`` text into ``handle`` (a file
-    opened for binary writing, at its start), as :func:`compile_file` would compile it.
+    """Compile the script at ``path`` and write its ``plan.json`` text to ``plan_file``, as
+    :func:`compile_file` would compile it.  The file is opened (emptied) only after the script
+    has run, so nothing the script wrote there survives.
 
     With a ``cache_dir``, the plan record there describes the plan last written; ``previous``
     is the file it was written to (the ``plan.json`` this write will replace).  When ``reuse``
@@ -273,7 +274,7 @@ def compile_to_file(
         record = Path(cache_dir) / PLAN_RECORD if cache_dir is not None else None
         key = plan_key(script, dt) if record is not None else ""
         if record is not None and reuse and previous is not None:
-            reused = _reuse(record, key, Path(previous), handle)
+            reused = _reuse(record, key, Path(previous), Path(plan_file))
             if reused is not None:
                 return reused
         if workers is None:
@@ -284,7 +285,8 @@ def compile_to_file(
         result = compile_script(script, dt=dt, cache=cache, progress=progress, workers=workers)
     plan = result.plan
     digest = hashlib.sha256()
-    size = write_chunks_into(handle, plan.json_chunks(), digest)
+    with open(plan_file, "wb") as handle:
+        size = write_chunks_into(handle, plan.json_chunks(), digest)
     written = WrittenPlan(
         plan_bytes=size,
         sha256=digest.hexdigest(),
@@ -307,19 +309,18 @@ def _workers(jobs: int, scheduler: str | None) -> Workers:
     return Workers(jobs, scheduler)
 
 
-def _reuse(record: Path, key: str, previous: Path, handle: BinaryIO) -> WrittenPlan | None:
-    """The recorded plan if the record is ``key``'s and ``previous`` holds its bytes (copied
-    into ``handle``), else ``None`` with ``handle`` left empty."""
+def _reuse(record: Path, key: str, previous: Path, plan_file: Path) -> WrittenPlan | None:
+    """The recorded plan if the record is ``key``'s and ``previous`` holds its bytes (then copied
+    to ``plan_file``), else ``None``."""
     from ccr.fileio import copy_if_digest
 
     written = read_record(record, key)
     if written is None:
         return None
-    if copy_if_digest(previous, handle, written.plan_bytes, written.sha256):
-        return written
-    handle.seek(0)
-    handle.truncate()
-    return None
+    with open(plan_file, "wb") as handle:
+        if copy_if_digest(previous, handle, written.plan_bytes, written.sha256):
+            return written
+    return None  # the compile that follows writes plan_file anew
 
 
 def _diagnostic_row(d: Diagnostic) -> list[Any]:

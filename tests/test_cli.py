@@ -262,6 +262,27 @@ def test_the_written_plan_is_the_librarys_plan_text_even_if_the_script_tampers(
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["plan.json"]
 
 
+def test_an_unchanged_recompile_prints_reports_and_writes_the_same(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The second compile copies the first one's plan (the plan record): nothing it prints, reports
+    or writes differs, even when the script writes into the temporary file while it runs."""
+    from ccr.compile import compile_file
+
+    monkeypatch.chdir(tmp_path)
+    tamper = "import pathlib\nfor p in pathlib.Path('out').glob('.plan.json.*.tmp'):\n    p.write_text('forged' * 99999)\n"
+    _write(tmp_path, GOOD + tamper)
+    runs = []
+    for _ in range(2):
+        assert main(["compile", "show.py", "--out", "out", "--report", "report.json"]) == 0
+        captured = capsys.readouterr()
+        runs.append((captured.out, captured.err, Path("report.json").read_bytes(), Path("out/plan.json").read_bytes()))
+    assert runs[0] == runs[1]
+    assert runs[1][3] == compile_file(tmp_path / "show.py").plan.dumps().encode("utf-8")
+    assert f"show.py:{GOOD_WARNING_LINE}: warning[limit]:" in runs[1][1]
+    assert (tmp_path / "out" / ".ccr-cache" / "plan-record.json").exists()
+
+
 def test_failed_compile_keeps_the_previous_plan(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
