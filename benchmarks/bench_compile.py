@@ -51,6 +51,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from ccr.compile import compile_file, compile_script
+
+try:  # the plan written inside the compile, as `ccr compile` does (absent in older trees)
+    from ccr.compile import compile_to_file
+except ImportError:
+    compile_to_file = None  # type: ignore[assignment]
 from ccr.frontend.runner import run_script
 from ccr.ir import Instruction
 from ccr.ir.robot_types import EV3
@@ -367,6 +372,8 @@ def measure_critical_path(path: Path, jobs: int) -> dict[str, float]:
     start = time.process_time()
     script = run_script(path)
     script_cpu = time.process_time() - start
+    if compile_to_file is not None:
+        return _critical_path_to_file(path, jobs, script_cpu)
     with tempfile.TemporaryDirectory(prefix="ccr-bench-") as tmp:
         # Each run builds its solvers as a fresh `ccr compile` does (forked workers would
         # otherwise inherit those an earlier run built).
@@ -390,6 +397,37 @@ def measure_critical_path(path: Path, jobs: int) -> dict[str, float]:
         "workers cpu": workers.total,
         "script cpu": script_cpu,
         "dumps cpu": dumps_cpu,
+        "import cpu": import_cpu(),
+    }
+
+
+def _critical_path_to_file(path: Path, jobs: int, script_cpu: float) -> dict[str, float]:
+    """:func:`measure_critical_path` of ``ccr compile``'s own call, :func:`ccr.compile.compile_to_file`:
+    the plan is written inside the compile (its robots sampled and rendered by the pool with
+    ``--jobs N``), so ``plan.dumps()`` is no separate serial step; the script's run is
+    subtracted from the parent's CPU (it is counted once, as "running the script")."""
+    assert compile_to_file is not None
+    with tempfile.TemporaryDirectory(prefix="ccr-bench-") as tmp:
+        cc_fit._SOLVERS.clear()
+        start = time.process_time()
+        compile_to_file(path, Path(tmp) / "serial.json", cache_dir=Path(tmp) / "serial")
+        serial = time.process_time() - start - script_cpu
+        cc_fit._SOLVERS.clear()
+        workers = _TimedWorkers(jobs)
+        with workers:
+            start = time.process_time()
+            compile_to_file(path, Path(tmp) / "pool.json", cache_dir=Path(tmp) / "pool", workers=workers)
+            parent = time.process_time() - start - script_cpu
+        same = (Path(tmp) / "serial.json").read_bytes() == (Path(tmp) / "pool.json").read_bytes()
+    if not same:
+        raise SystemExit("the plans of one process and of the pool differ")
+    return {
+        "serial cpu": serial,
+        "parent cpu": parent,
+        "critical": workers.critical,
+        "workers cpu": workers.total,
+        "script cpu": script_cpu,
+        "dumps cpu": 0.0,
         "import cpu": import_cpu(),
     }
 

@@ -60,8 +60,19 @@ def compile_script(
     robot can drive); warnings travel on ``plan.diagnostics``.  ``workers`` says where the
     path fits and speed profiles run (this process by default); the plan is the same anywhere.
     """
-    from ccr.optimize import optimize
     from ccr.schedule import schedule
+
+    timeline, motions, diagnostics = _optimized(script, cache, progress, workers)
+    plan = schedule(timeline, motions.by_robot, dt=dt, diagnostics=diagnostics)
+    return CompileResult(script, timeline, motions, plan)
+
+
+def _optimized(
+    script: Script, cache: PathCache | None, progress: Progress | None, workers: Workers | None
+) -> tuple[Timeline, Motions, list[Diagnostic]]:
+    """Lowered and optimised, with every stage's diagnostics in order; :class:`CCRError` if any
+    is an error."""
+    from ccr.optimize import optimize
     from ccr.timeline import lower
 
     timeline = lower(script)
@@ -71,8 +82,7 @@ def compile_script(
     errors = [d for d in diagnostics if d.severity == "error"]
     if errors:
         raise CCRError(sorted(diagnostics, key=_order))
-    plan = schedule(timeline, motions.by_robot, dt=dt, diagnostics=sorted(diagnostics, key=_order))
-    return CompileResult(script, timeline, motions, plan)
+    return timeline, motions, sorted(diagnostics, key=_order)
 
 
 def compile_file(
@@ -252,6 +262,7 @@ def compile_to_file(
     scheduler: str | None = None,
     previous: str | os.PathLike[str] | None = None,
     reuse: bool = True,
+    workers: Workers | None = None,
 ) -> WrittenPlan:
     """Compile the script at ``path`` and write its ``plan.json`` text to ``plan_file``, as
     :func:`compile_file` would compile it.  The file is opened (emptied) only after the script
@@ -261,7 +272,8 @@ def compile_to_file(
     is the file it was written to (the ``plan.json`` this write will replace).  When ``reuse``
     is true and the script, ``dt`` and the code are those of the record, and ``previous`` still
     holds the recorded bytes, those bytes are copied and nothing is compiled.  Otherwise the
-    script is compiled and the record rewritten.
+    script is compiled and the record rewritten.  ``workers``, if given, are used (and left open)
+    instead of workers for ``jobs`` and ``scheduler``.
     """
     from ccr.fileio import write_chunks_into
     from ccr.frontend.runner import run_script
@@ -269,7 +281,8 @@ def compile_to_file(
     with contextlib.ExitStack() as stack:
         # A scheduler is checked (and connected to) before the script runs, as compile_file does;
         # local workers cost nothing until a batch is big enough, so they wait for a miss.
-        workers = stack.enter_context(_workers(jobs, scheduler)) if scheduler is not None else None
+        if workers is None and scheduler is not None:
+            workers = stack.enter_context(_workers(jobs, scheduler))
         script = run_script(path)
         record = Path(cache_dir) / PLAN_RECORD if cache_dir is not None else None
         key = plan_key(script, dt) if record is not None else ""
@@ -282,11 +295,13 @@ def compile_to_file(
         from ccr.optimize import PathCache
 
         cache = PathCache(Path(cache_dir)) if cache_dir is not None else None
-        result = compile_script(script, dt=dt, cache=cache, progress=progress, workers=workers)
-    plan = result.plan
-    digest = hashlib.sha256()
-    with open(plan_file, "wb") as handle:
-        size = write_chunks_into(handle, plan.json_chunks(), digest)
+        digest = hashlib.sha256()
+        if workers.parallel and workers.local:
+            plan, size = _schedule_in_pool(script, dt, cache, progress, workers, Path(plan_file), digest)
+        else:
+            plan = compile_script(script, dt=dt, cache=cache, progress=progress, workers=workers).plan
+            with open(plan_file, "wb") as handle:
+                size = write_chunks_into(handle, plan.json_chunks(), digest)
     written = WrittenPlan(
         plan_bytes=size,
         sha256=digest.hexdigest(),
@@ -301,6 +316,57 @@ def compile_to_file(
     if record is not None:
         _store_record(record, key, written)
     return written
+
+
+def _schedule_in_pool(
+    script: Script,
+    dt: float,
+    cache: PathCache | None,
+    progress: Progress | None,
+    workers: Workers,
+    plan_file: Path,
+    digest: Any,
+) -> tuple[Plan, int]:
+    """Compile ``script`` and write its plan text to ``plan_file``, sampling and rendering the
+    robots in the pool (:func:`ccr.schedule.sample_and_render`), a group at a time.
+
+    Sampling and rendering are a tenth of a cold compile and all of a recompile after an edit;
+    in one process they are its serial tail.  The text is the same as ``Plan.json_chunks``'s: the
+    head and tail come from the same plan, the robots' texts from :func:`ccr.schedule.robot_text`.
+    A group is as many robots as the pool takes in one map, so the text in memory is that of a
+    few robots, never the whole plan's.
+    """
+    from dataclasses import replace
+
+    from ccr.fileio import write_chunks_into
+    from ccr.optimize.parallel import MIN_PARALLEL
+    from ccr.schedule import Plan, RobotPlan, place, sample_and_render
+
+    timeline, motions, diagnostics = _optimized(script, cache, progress, workers)
+    placement = place(timeline, motions.by_robot, dt)
+    jobs = [(decl, tuple(placement.planned[decl.name]), placement.duration, dt) for decl in timeline.robots]
+    robots: list[RobotPlan] = []
+
+    def texts() -> Any:
+        group = max(MIN_PARALLEL, workers.jobs)
+        for start in range(0, len(jobs), group):
+            chunk = jobs[start : start + group]
+            for (decl, segs, _, _), (samples, text) in zip(chunk, workers.map(sample_and_render, chunk), strict=True):
+                robots.append(RobotPlan(decl, segs, samples))
+                yield text
+
+    frame = Plan(
+        source=timeline.source,
+        dt=dt,
+        duration=placement.duration,
+        scene=timeline.scene,
+        robots=(),
+        barriers=placement.barriers,
+        diagnostics=tuple(diagnostics),
+    )
+    with open(plan_file, "wb") as handle:
+        size = write_chunks_into(handle, frame.json_chunks(robot_texts=texts()), digest)
+    return replace(frame, robots=tuple(robots)), size
 
 
 def _workers(jobs: int, scheduler: str | None) -> Workers:

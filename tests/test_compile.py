@@ -279,3 +279,28 @@ def test_the_written_plan_is_always_a_fresh_compile(tmp_path: Path, a: typing.An
         assert plan_text == fresh[which]
         assert written.reused == (last is not None and texts[last] == texts[which])
         last = which
+
+
+# --- --jobs N: robots sampled and rendered in the pool ---------------------------------------------
+
+#: Five robots: the pool renders a group of MIN_PARALLEL (4) robots, this process the last one.
+CROWD = "from ccr import *\nscene(width=12, depth=6)\n" + "".join(
+    f'r{i} = robot("R{i}", color(1, 2, {i}))\ninitialPose(r{i}, {2 * i - 4}, 1, north)\n'
+    f"moveTo(r{i}, {2 * i - 4 + 0.5}, 2, east)\ncircleLeft(r{i}, 0.5, 90)\n"
+    for i in range(5)
+) + "synchronize()\n" + "".join(f"moveTo(r{i}, {2 * i - 4}, 3, west, smart)\n" for i in range(5))
+
+
+@pytest.mark.parametrize("jobs", [2, 3])
+def test_the_pool_writes_the_plan_one_process_writes(tmp_path: Path, jobs: int) -> None:
+    from ccr.optimize.parallel import MIN_PARALLEL
+
+    script = tmp_path / "show.py"
+    script.write_text(CROWD, encoding="utf-8")
+    one = compile_file(script, jobs=1).plan
+    assert len(one.robots) == MIN_PARALLEL + 1
+    written = compile_to_file(script, tmp_path / "plan.json", jobs=jobs)
+    text = (tmp_path / "plan.json").read_bytes()
+    assert text == one.dumps().encode("utf-8")
+    assert written.plan is not None and written.plan.dumps() == one.dumps()  # the samples came back
+    assert written.plan_bytes == len(text)

@@ -12,23 +12,29 @@ from ccr.schedule.plan import (
     RobotPlan,
     Samples,
     evaluate_robot,
+    robot_text,
     sample_times,
 )
-from ccr.schedule.schedule import event_times, schedule
+from ccr.schedule.schedule import Placement, SampleJob, event_times, place, sample_and_render, schedule
 
 __all__ = [
     "PLAN_FORMAT",
     "PLAN_VERSION",
+    "Placement",
     "Plan",
     "PlanFileError",
     "PlannedBarrier",
     "PlannedSegment",
     "RobotPlan",
+    "SampleJob",
     "Samples",
     "evaluate_robot",
     "event_times",
     "load_plan",
+    "place",
     "plan_from_json",
+    "robot_text",
+    "sample_and_render",
     "sample_times",
     "schedule",
 ]

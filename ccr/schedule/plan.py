@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -174,22 +174,30 @@ class Plan:
             "diagnostics": [d.to_json() for d in self.diagnostics],
         }
 
-    def json_chunks(self) -> Iterator[str]:
+    def json_chunks(self, robot_texts: Iterable[str] | None = None) -> Iterator[str]:
         """``plan.json``'s text in pieces, one robot and one sample array at a time.
 
         The pieces join to :meth:`dumps`; written one after another (:meth:`write`), a plan of
         any size needs memory for one robot's segments and one block of samples, not for the
         document as Python objects (about four times the text) or the text in one piece.
+        ``robot_texts``, if given, are the robots' texts (:func:`robot_text`, in order) rendered
+        elsewhere, in place of :attr:`robots` (``ccr compile --jobs N`` renders them in its pool).
         """
         yield "{"
         for i, (key, value) in enumerate(self._document([]).items()):
             yield f"{',' if i else ''}{_dump(key)}:"
             if key == "robots":
                 yield "["
-                for k, rp in enumerate(self.robots):
-                    if k:
-                        yield ","
-                    yield from _robot_chunks(rp)
+                if robot_texts is None:
+                    for k, rp in enumerate(self.robots):
+                        if k:
+                            yield ","
+                        yield from _robot_chunks(rp)
+                else:
+                    for k, text in enumerate(robot_texts):
+                        if k:
+                            yield ","
+                        yield text
                 yield "]"
             else:
                 yield _dump(value)
@@ -268,6 +276,11 @@ def _robot_json(rp: RobotPlan, samples: bool = True) -> dict[str, Any]:
             name: _arr(_sample_values(rp.samples, name, digits), digits) for name, digits in SAMPLE_DIGITS
         }
     return doc
+
+
+def robot_text(rp: RobotPlan) -> str:
+    """One robot's object in ``plan.json`` (its part of the ``robots`` list), as one string."""
+    return "".join(_robot_chunks(rp))
 
 
 def _robot_chunks(rp: RobotPlan) -> Iterator[str]:

@@ -9,18 +9,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import networkx as nx
 
 from ccr.defaults import DEFAULT_DT, MAX_SAMPLES, MAX_SAMPLES_PER_ROBOT, MAX_SHOW_SECONDS
 from ccr.diagnostics import CCRError, Diagnostic, error
-from ccr.ir import Motion
+from ccr.ir import Motion, RobotDecl
 from ccr.schedule.plan import (
     Plan,
     PlannedBarrier,
     PlannedSegment,
     RobotPlan,
+    Samples,
     evaluate_robot,
+    robot_text,
     sample_times,
 )
 from ccr.timeline import Timeline
@@ -83,13 +86,18 @@ def check_plan_size(duration: float, dt: float, planned: Mapping[str, Sequence[P
     raise CCRError(error("script-error", message, src))
 
 
-def schedule(
-    timeline: Timeline,
-    motions: Motions,
-    dt: float = DEFAULT_DT,
-    diagnostics: Sequence[Diagnostic] = (),
-) -> Plan:
-    """Place every motion in show time and sample every robot uniformly at ``dt``."""
+@dataclass(frozen=True)
+class Placement:
+    """Every motion placed in show time: what sampling needs, and the plan's barriers."""
+
+    planned: dict[str, list[PlannedSegment]]
+    barriers: tuple[PlannedBarrier, ...]
+    duration: float
+
+
+def place(timeline: Timeline, motions: Motions, dt: float = DEFAULT_DT) -> Placement:
+    """Place every motion in show time (the first half of :func:`schedule`); refuses a plan too
+    big to sample at ``dt`` (:func:`check_plan_size`) before anything is sampled."""
     durations = {
         (name, i): motion.duration for name, chain in motions.items() for i, motion in enumerate(chain)
     }
@@ -117,18 +125,44 @@ def schedule(
         barriers.append(PlannedBarrier(barrier, release, tuple(arrivals)))
     duration = max(finish.values(), default=0.0)
     check_plan_size(duration, dt, planned)
-    times = sample_times(duration, dt)
+    return Placement(planned, tuple(barriers), duration)
+
+
+def schedule(
+    timeline: Timeline,
+    motions: Motions,
+    dt: float = DEFAULT_DT,
+    diagnostics: Sequence[Diagnostic] = (),
+) -> Plan:
+    """Place every motion in show time and sample every robot uniformly at ``dt``."""
+    placement = place(timeline, motions, dt)
+    times = sample_times(placement.duration, dt)
     robots = []
     for decl in timeline.robots:
-        segs = tuple(planned[decl.name])
+        segs = tuple(placement.planned[decl.name])
         robots.append(RobotPlan(decl, segs, evaluate_robot(decl, segs, times)))
     return Plan(
         source=timeline.source,
         dt=dt,
-        duration=duration,
+        duration=placement.duration,
         scene=timeline.scene,
         robots=tuple(robots),
-        barriers=tuple(barriers),
+        barriers=placement.barriers,
         diagnostics=tuple(diagnostics),
     )
 
+
+#: One robot's sampling as a work unit: its declaration, its placed segments, the show's
+#: duration and the sample period.
+SampleJob = tuple[RobotDecl, tuple[PlannedSegment, ...], float, float]
+
+
+def sample_and_render(jobs: Sequence[SampleJob]) -> list[tuple[Samples, str]]:
+    """Each robot's samples and its ``plan.json`` text (:func:`~ccr.schedule.plan.robot_text`): a
+    work unit of pure data, so ``ccr compile --jobs N`` samples and renders robots in its pool
+    (the same numbers and text as :func:`schedule` and :meth:`Plan.json_chunks`)."""
+    out: list[tuple[Samples, str]] = []
+    for decl, segs, duration, dt in jobs:
+        robot = RobotPlan(decl, segs, evaluate_robot(decl, segs, sample_times(duration, dt)))
+        out.append((robot.samples, robot_text(robot)))
+    return out
