@@ -12,10 +12,12 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
+import importlib
 import importlib.util
 import json
 import math
 import os
+import platform
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -169,17 +171,30 @@ PLAN_LIBRARIES = ("numpy", "networkx", "ruckig", "casadi", "rsplan")
 @functools.cache
 def code_fingerprint() -> str:
     """A digest of CCR's code that decides a plan (every module of :data:`PLAN_SOURCES`), of the
-    Python release and of the installed :data:`PLAN_LIBRARIES` (found, not imported)."""
+    Python release and the processor, and of the installed :data:`PLAN_LIBRARIES` (found, not
+    imported)."""
     package = Path(__file__).resolve().parent
     digest = hashlib.sha256(PLAN_RECORD_VERSION.encode())
     for folder in PLAN_SOURCES:
         for file in sorted((package / folder).glob("*.py")):
             digest.update(f"\0{folder}/{file.name}\0".encode())
             digest.update(file.read_bytes())
-    digest.update(sys.version.encode())
+    digest.update(f"\0{sys.version}\0{_machine()}".encode())
     for name in PLAN_LIBRARIES:
         digest.update(f"\0{name}\0{_library_stamp(name)}".encode())
     return digest.hexdigest()
+
+
+def _machine() -> str:
+    """The processor as numpy's kernels see it: where numpy dispatches to other SIMD code (an
+    output folder shared between machines), a plan may differ in its last bits."""
+    for module in ("numpy._core._multiarray_umath", "numpy.core._multiarray_umath"):  # numpy 2, 1
+        try:
+            table = importlib.import_module(module).__cpu_features__
+        except (ImportError, AttributeError):
+            continue
+        return f"{platform.machine()}:{','.join(sorted(name for name, on in table.items() if on))}"
+    return f"{platform.machine()}:?"
 
 
 def _library_stamp(name: str) -> str:
