@@ -26,9 +26,10 @@ goes on with the next stage; a wall-time backstop, a multiple of it, catches a c
 the CPU timer cannot reach); one that raises is a **crash**, and any crash makes the benchmark
 exit with status 1: every generated show must verify.
 
-Sparse shows of more than 1,600 instructions per robot play at ``LONG_SHOW_PACE`` (the same
-instructions, faster: see ``generate_show``), since at the standard pace 8 x 3200 lasts longer
-than a plan may; their rows say so, and the series prints its exponents also without them.
+Shows of more than 1,600 instructions per robot, sparse and crowded, play at ``LONG_SHOW_PACE``
+(the same instructions, faster: see ``generate_show`` and ``show_source``), since at the standard
+pace 8 x 3200 lasts longer than a plan may; their rows say so, and the series prints its
+exponents also without them.
 """
 
 from __future__ import annotations
@@ -61,11 +62,13 @@ FULL_INSTRUCTIONS = (50, 100, 200, 400, 800, 1600, 3200)
 QUICK_ROBOTS = (2, 4, 8)
 QUICK_INSTRUCTIONS = (50, 100, 200)
 STAGES = ("compile", "geometry", "drift")
-#: The pace (``bench_compile.generate_show``) of sparse shows longer than 1,600 instructions per
-#: robot.  A sparse show lasts about 5 s per instruction, so 8 x 3200 at the standard pace lasts
-#: 15,980 s and the frontend refuses it (``MAX_SHOW_SECONDS`` is 4 h); at 1.5 it lasts about
-#: 12,600 s.  Shorter shows keep pace 1: the very shows of the issue's table and of the other
-#: benchmarks and tests.
+#: The pace (``bench_compile.generate_show``, ``bench_timing.show_source``) of shows longer than
+#: 1,600 instructions per robot.  A sparse show lasts about 5 s per instruction, so 8 x 3200 at the
+#: standard pace lasts 15,980 s and the frontend refuses it (``MAX_SHOW_SECONDS`` is 4 h); at 1.5
+#: it lasts about 12,600 s.  A crowded one lasts about 5.2 s per instruction at pace 1 (2 x 100:
+#: 524 s; the frontend refuses 8 x 3200) and 4.0 s at 1.5 (2 x 100: 396 s, so 8 x 3200 fits in
+#: about 12,700 s).  Shorter shows keep pace 1: the very shows of the issue's table and of the
+#: other benchmarks and tests.
 LONG_SHOW_PACE = 1.5
 LONG_SHOW_INSTRUCTIONS = 1600
 #: A child's wall-time backstop, in CPU limits per stage it runs: at nice 15 on a machine shared
@@ -75,8 +78,8 @@ WALL_BACKSTOP = 6
 START_UP = 120.0
 
 
-def sparse_pace(instructions: int) -> float:
-    """The pace of the sparse show with ``instructions`` per robot."""
+def show_pace(instructions: int) -> float:
+    """The pace of the show (sparse or crowded) with ``instructions`` per robot."""
     return LONG_SHOW_PACE if instructions > LONG_SHOW_INSTRUCTIONS else 1.0
 
 
@@ -85,10 +88,10 @@ def show_text(kind: str, robots: int, instructions: int, seed: int = 1) -> str:
     if kind == "sparse":
         from bench_compile import generate_show
 
-        return generate_show(robots, instructions, seed, sparse_pace(instructions))[0]
+        return generate_show(robots, instructions, seed, show_pace(instructions))[0]
     from bench_timing import show_source
 
-    return show_source(robots, instructions, seed)
+    return show_source(robots, instructions, seed, pace=show_pace(instructions))
 
 
 # --- the child: one case, one job ------------------------------------------------------------
@@ -222,8 +225,8 @@ class Case:
 
     @property
     def pace(self) -> float:
-        """The generator's pace (1 but for long sparse shows, see ``LONG_SHOW_PACE``)."""
-        return sparse_pace(self.instructions) if self.kind == "sparse" else 1.0
+        """The generator's pace (1 but for long shows, see ``LONG_SHOW_PACE``)."""
+        return show_pace(self.instructions)
 
     @property
     def name(self) -> str:
@@ -377,10 +380,15 @@ def main() -> None:
                     help="skip the cold compiles of shows whose fits are cached (the compile column stays empty)")
     ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "ccr-bench-scale",
                     help="where shows and their fit caches are kept between runs")
+    ap.add_argument("--only", nargs="+", metavar="KIND:RxN", default=None,
+                    help="measure just these rows (crowded:8x3200 ...) as one table, without exponents")
     args = ap.parse_args()
     quick = args.quick
     repeat = args.repeat or (1 if quick else 3)
     timeout = args.timeout or (120.0 if quick else 900.0)
+    if args.only:
+        _measure_only(args.only, args.cache, repeat, timeout, cold=not args.no_cold)
+        return
     robots, at_instr = (QUICK_ROBOTS, 100) if quick else (FULL_ROBOTS, 200)
     instructions, at_robots = (QUICK_INSTRUCTIONS, 4) if quick else (FULL_INSTRUCTIONS, 8)
     print(f"bench_scale ({'quick' if quick else 'full'}): median of {repeat}, timeout {timeout:.0f} CPU s per stage, "
@@ -417,6 +425,32 @@ def main() -> None:
                 _print_failures(timeouts, failures)
                 sys.exit(130)
             print_series(title, cases, size)
+    print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
+    _print_failures(timeouts, failures)
+
+
+def _measure_only(rows: Sequence[str], cache: Path, repeat: int, timeout: float, cold: bool) -> None:
+    """``--only``: the named rows, each measured as in the full table (a jobs speed-up included)."""
+    cases = []
+    for spec in rows:
+        kind, _, size = spec.partition(":")
+        if kind not in ("sparse", "crowded") or "x" not in size:
+            raise SystemExit(f"bench_scale: --only takes sparse:RxN or crowded:RxN, not {spec!r}")
+        robots, instructions = (int(v) for v in size.split("x"))
+        cases.append(Case(kind, robots, instructions))
+    print(f"bench_scale (only {', '.join(rows)}): median of {repeat}, timeout {timeout:.0f} CPU s per stage, "
+          f"load average at start {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    failures: list[str] = []
+    timeouts: list[str] = []
+    for c in cases:
+        measure(c, cache, repeat, timeout, compile_jobs=True, cold=cold)
+        for stage, why in c.failed.items():
+            (failures if why.startswith("crash") else timeouts).append(f"{c.name}: {stage}: {why}")
+        print(f"  measured {_row(c)}", file=sys.stderr, flush=True)
+    print("\n| show | compile cold | geometry | drift analysis | MB compile | MB verify | geo j2 | cmp j2 |")
+    print("|---|---|---|---|---|---|---|---|")
+    for c in cases:
+        print(_row(c))
     print(f"\nload average at the end {os.getloadavg()[0]:.1f}")
     _print_failures(timeouts, failures)
 

@@ -43,11 +43,32 @@ from tests.verify.zones import explore
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def show_source(n_robots: int, n_instructions: int, seed: int = 1, sync_every: int = 25) -> str:
-    """A CCRScript show: robots looping side by side, a full synchronize every few instructions."""
+def show_source(
+    n_robots: int, n_instructions: int, seed: int = 1, sync_every: int = 25, pace: float = 1.0
+) -> str:
+    """A CCRScript show: robots looping side by side, a full synchronize every few instructions.
+
+    ``pace`` above 1 plays the same loops faster, as :func:`bench_compile.generate_show` does: the
+    show sets every robot's top speed, acceleration and deceleration to ``pace`` times the EV3's
+    standard ones and divides every wait by it.  The instructions and the random stream are those
+    of ``pace=1`` (the default, whose text carries no speed line at all), so only the duration
+    shrinks; 8 x 3200 at pace 1 lasts longer than the four hours a plan holds.
+    """
+    from bench_compile import MAX_PACE
+
+    from ccr.ir.robot_types import EV3
+
+    if not 1.0 <= pace <= MAX_PACE:
+        raise ValueError(f"pace must be between 1 and {MAX_PACE:g} (the EV3's top speed), got {pace:g}")
     rng = np.random.default_rng(seed)
     spacing = 1.0
     lines = ["from ccr import *", f"scene(width={n_robots * spacing + 3:.1f}, depth=6)"]
+    if pace != 1.0:
+        lines += [
+            f"maxSpeed({EV3.std_speed * pace:.4g})",
+            f"acceleration({EV3.std_acceleration * pace:.4g})",
+            f"deceleration({EV3.std_deceleration * pace:.4g})",
+        ]
     for i in range(n_robots):
         x0 = (i - (n_robots - 1) / 2) * spacing
         lines.append(f"r{i} = robot('R{i}', color(200, {20 * i % 255}, 90))")
@@ -63,7 +84,9 @@ def show_source(n_robots: int, n_instructions: int, seed: int = 1, sync_every: i
                 lines.append(f"circleRight(r{i}, {rng.uniform(0.45, 0.55):.3f}, 180)")
             else:
                 if rng.uniform() < 0.3:
-                    lines.append(f"wait(r{i}, {rng.uniform(0.1, 1.0):.2f})")
+                    # Divided by the pace, not drawn differently: the random stream stays the same
+                    # (and x / 1.0 is x: the default text is unchanged).
+                    lines.append(f"wait(r{i}, {rng.uniform(0.1, 1.0) / pace:.2f})")
                 lines.append(f"circleRight(r{i}, {rng.uniform(0.45, 0.55):.3f}, 180)")
     return "\n".join(lines) + "\n"
 
