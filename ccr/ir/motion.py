@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from ccr.defaults import PROFILE_STEP
 from ccr.diagnostics import Diagnostic
@@ -257,3 +258,181 @@ class Motion:
     def duration(self) -> float:
         """Seconds the segment takes."""
         return self.profile.duration
+
+
+class ProfileTables:
+    """Many profiles' whole tabulations, computed together and flattened; :meth:`at` is
+    :meth:`Profile.at` for many (profile, time) pairs in one numpy pass.
+
+    A robot of a long show has tens of thousands of segments, and one :meth:`Profile.at` or
+    :meth:`Profile.tabulation` call each costs tens of numpy calls of a few samples: most of
+    loading and verifying a 100,000-instruction plan was that overhead.  Here every step of
+    :meth:`Profile._stretch` over ``0:count`` (the grid, the cubic pieces, the clean-up of
+    progress and speed) runs elementwise over all tables at once with the same floating-point
+    operations, so ``t``, ``s`` and ``v`` equal each profile's own :meth:`Profile.tabulation` bit
+    for bit, and :meth:`at` repeats ``np.interp``'s arithmetic (``tests/ir/test_motion.py``).
+    Rows ``first[i] : first[i] + size[i]`` belong to ``profiles[i]``.
+    """
+
+    def __init__(self, profiles: Sequence[Profile], speeds: bool = True) -> None:
+        n = len(profiles)
+        self.duration = np.array([p.duration for p in profiles], dtype=np.float64)
+        self.length = np.array([p.length for p in profiles], dtype=np.float64)
+        self.size = np.array([p._count() for p in profiles], dtype=np.intp)
+        self.first = np.zeros(n, dtype=np.intp)
+        if n:
+            np.cumsum(self.size[:-1], out=self.first[1:])
+        self.last = self.first + self.size - 1
+        # Tabulated a chunk of profiles at a time: the intermediate arrays are several times the
+        # tables, and a long show's tables are millions of samples.
+        parts: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+        a = 0
+        while a < n:
+            b = a + 1
+            budget = int(self.size[a])
+            while b < n and budget + int(self.size[b]) <= _TABLE_CHUNK:
+                budget += int(self.size[b])
+                b += 1
+            parts.append(self._tabulate(profiles[a:b], a, b))
+            a = b
+        self.t = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0)
+        self.s = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0)
+        #: Speeds (``speeds=False`` leaves them out: geometry needs progress only).
+        self.v = np.concatenate([p[2] for p in parts]) if parts and speeds else np.zeros(0)
+
+    def _tabulate(self, profiles: Sequence[Profile], a: int, b: int) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The tables of profiles ``a:b`` (``profiles`` is that slice), concatenated."""
+        n = b - a
+        size = self.size[a:b]
+        duration = self.duration[a:b]
+        first = self.first[a:b] - self.first[a]
+        last = first + size - 1
+        total = int(size.sum())
+        group = np.repeat(np.arange(n, dtype=np.intp), size)
+        t = (np.arange(total, dtype=np.intp) - first[group]).astype(np.float64)  # index in its table
+        steps = duration / (size - 1).astype(np.float64)  # as _grid_step
+        flat = steps == 0.0
+        if flat.any():
+            # _grid's other branch: (i / (count - 1)) * duration.
+            rows = flat[group]
+            t[rows] = t[rows] / (size[group[rows]] - 1) * duration[group[rows]]
+        rows = ~flat[group]
+        t[rows] *= steps[group[rows]]
+        t += 0.0
+        t[last] = duration
+        s, v = _evaluate_many(profiles, group, t)
+        s = np.maximum(s, 0.0)
+        # Progress is made non-decreasing per table (a running maximum); it almost always is
+        # already, and where it is, the running maximum changes nothing.
+        falls = np.flatnonzero(np.diff(s) < 0.0)
+        falls = falls[group[falls] == group[falls + 1]]
+        for g in np.unique(group[falls]).tolist():
+            lo, hi = int(first[g]), int(last[g]) + 1
+            s[lo:hi] = np.maximum.accumulate(s[lo:hi])
+        s = np.minimum(s, self.length[a:b][group])
+        v = np.maximum(v, 0.0)
+        s[last] = self.length[a:b]
+        v_end = v[last]
+        v[last] = np.where(v_end > 1e-9, v_end, 0.0)
+        return t, s, v
+
+    def at(self, seg: npt.NDArray[np.intp], t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``profiles[seg[i]].at(t[i])`` for every ``i``: (s, v), bit for bit."""
+        tc = np.clip(t, 0.0, self.duration[seg])
+        first, last = self.first[seg], self.last[seg]
+        tab_t = self.t
+        # The grid is uniform: guess the knot from the time, then correct it exactly.
+        span = self.duration[seg]
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            frac = np.where(span > 0.0, tc / span, 0.0)
+            guess = np.nan_to_num(np.floor(frac * (last - first)))
+        j = first + np.clip(guess, 0.0, (last - first).astype(np.float64)).astype(np.intp)
+        while True:
+            up = (j < last) & (tab_t[np.minimum(j + 1, last)] <= tc)
+            down = (j > first) & (tab_t[j] > tc)
+            if not (up.any() or down.any()):
+                break
+            j = j + up - down
+        return self._interp(j, first, last, tc, self.s), self._interp(j, first, last, tc, self.v)
+
+    def _interp(
+        self,
+        j: npt.NDArray[np.intp],
+        first: npt.NDArray[np.intp],
+        last: npt.NDArray[np.intp],
+        x: FloatArray,
+        fp: FloatArray,
+    ) -> FloatArray:
+        """``np.interp``'s arithmetic: ``fp[j]`` at a knot or past the last one, else
+        ``slope * (x - t[j]) + fp[j]`` (its fall-backs for non-finite slopes included)."""
+        xp = self.t
+        out: FloatArray = fp[j].copy()
+        inner = np.flatnonzero((j < last) & (xp[j] != x) & (x >= xp[first]))
+        if inner.size:
+            k = j[inner]
+            xi = x[inner]
+            slope = (fp[k + 1] - fp[k]) / (xp[k + 1] - xp[k])
+            val = slope * (xi - xp[k]) + fp[k]
+            bad = np.isnan(val)
+            if bad.any():
+                val[bad] = slope[bad] * (xi[bad] - xp[k[bad] + 1]) + fp[k[bad] + 1]
+                still = np.isnan(val) & (fp[k] == fp[k + 1])
+                val[still] = fp[k[still]]
+            out[inner] = val
+        return out
+
+
+#: Table samples tabulated at once by :class:`ProfileTables` (its intermediates are a few MB).
+_TABLE_CHUNK = 1 << 17
+
+
+def _evaluate_many(
+    profiles: Sequence[Profile], group: npt.NDArray[np.intp], t: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """(s, v) of ``profiles[group[i]]`` at ``t[i]``: :func:`evaluate_pieces` of each, elementwise."""
+    n = len(profiles)
+    widths = [len(p.pieces) + 1 for p in profiles]
+    width = max(widths, default=1)
+    # Knots padded with +inf times: a padded knot is never at or before a sample.
+    tk = np.full((n, width), np.inf)
+    sk = np.zeros((n, width))
+    vk = np.zeros((n, width))
+    ak = np.zeros((n, width))
+    jk = np.zeros((n, width))
+    for g, p in enumerate(profiles):
+        kt, ks, kv, ka, kj = _knots_list(p.pieces, p.v0)
+        m = len(kt)
+        tk[g, :m], sk[g, :m], vk[g, :m], ak[g, :m], jk[g, :m] = kt, ks, kv, ka, kj
+    # searchsorted(tk, t, "right") - 1, clipped to the pieces: knots at or before each time.
+    before = np.zeros(t.shape, dtype=np.intp)
+    for col in range(width):
+        before += tk[group, col] <= t
+    pieces = np.asarray(widths, dtype=np.intp) - 1
+    idx = np.clip(before - 1, 0, np.maximum(pieces - 1, 0)[group])
+    u = t - tk[group, idx]
+    jt = jk[group, idx]
+    a0 = ak[group, idx]
+    s = sk[group, idx] + vk[group, idx] * u + a0 * u * u / 2.0 + jt * u**3 / 6.0
+    v = vk[group, idx] + a0 * u + jt * u * u / 2.0
+    return s, v
+
+
+def _knots_list(
+    pieces: Sequence[ProfilePiece], v0: float
+) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+    """:func:`_knots` in Python floats (the same operations in the same order, so the same numbers)."""
+    n = len(pieces)
+    tk = [0.0] * (n + 1)
+    sk = [0.0] * (n + 1)
+    vk = [0.0] * (n + 1)
+    ak = [0.0] * (n + 1)
+    jk = [0.0] * (n + 1)
+    vk[0] = v0
+    for i, (d, a0, j) in enumerate(pieces):
+        ak[i] = a0
+        jk[i] = j
+        tk[i + 1] = tk[i] + d
+        sk[i + 1] = sk[i] + vk[i] * d + a0 * d * d / 2.0 + j * d**3 / 6.0
+        vk[i + 1] = vk[i] + a0 * d + j * d * d / 2.0
+        ak[i + 1] = a0 + j * d
+    return tk, sk, vk, ak, jk

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from ccr.diagnostics import Diagnostic, SrcLoc
 from ccr.fileio import write_atomic_chunks
@@ -23,7 +22,6 @@ from ccr.ir import (
     Barrier,
     FloatArray,
     Motion,
-    Path,
     PathTable,
     Pose,
     PoseSpec,
@@ -34,6 +32,7 @@ from ccr.ir import (
     StraightSpec,
     named,
 )
+from ccr.ir.motion import ProfileTables
 from ccr.schedule.json_text import float_list_json
 
 PLAN_FORMAT = "ccr-plan"
@@ -353,41 +352,32 @@ def evaluate_robot(
     if segments:
         starts = np.array([ps.t_start for ps in segments])
         owner = np.searchsorted(starts, times, side="right") - 1
-        order = np.argsort(owner, kind="stable")
-        bounds = np.searchsorted(owner[order], np.arange(len(segments) + 1))
-        # The paths are sampled together at the end (one PathTable call per robot, equal to
-        # each path's own sample bit for bit): one Path.sample per segment cost most of a warm
-        # recompile in Python overhead.
-        paths: list[Path] = []
-        picked: list[npt.NDArray[np.intp]] = []
-        arc: list[FloatArray] = []
-        speed: list[FloatArray] = []
-        resting: list[npt.NDArray[np.bool_]] = []
-        for i, ps in enumerate(segments):
-            sel = order[bounds[i] : bounds[i + 1]]
-            if sel.size == 0:
-                continue
-            local = times[sel] - ps.t_start
-            motion = ps.motion
-            if motion.path is None:
-                end = ps.segment.end_pose
-                x[sel], y[sel], h[sel] = end.x, end.y, end.heading
-                continue
-            s_at, sdot = motion.profile.at(local)
-            paths.append(motion.path)
-            picked.append(sel)
-            arc.append(s_at)
-            speed.append(sdot)
-            resting.append(local > motion.profile.duration)  # waiting past its end: at rest
-        if paths:
-            sel = np.concatenate(picked)
-            which = np.repeat(np.arange(len(paths), dtype=np.intp), [p.size for p in picked])
-            smp = PathTable(paths).sample(which, np.concatenate(arc))
-            x[sel], y[sel], h[sel] = smp.x, smp.y, smp.heading
-            signed = np.concatenate(speed) * smp.gear
-            signed[np.concatenate(resting)] = 0.0
-            v[sel] = signed
-            k[sel] = smp.curvature
+        placed = np.flatnonzero(owner >= 0)
+        seg = owner[placed]
+        has_path = np.array([ps.motion.path is not None for ps in segments], dtype=bool)
+        # A wait holds its segment's end pose.
+        hold, held = placed[~has_path[seg]], seg[~has_path[seg]]
+        if hold.size:
+            ends = np.array([[p.x, p.y, p.heading] for p in (ps.segment.end_pose for ps in segments)])
+            x[hold], y[hold], h[hold] = ends[held, 0], ends[held, 1], ends[held, 2]
+        go, seg = placed[has_path[seg]], seg[has_path[seg]]
+        if go.size:
+            # Every moving segment's profile and path are evaluated together, in a few numpy
+            # passes (ProfileTables, PathTable: each equal to the segment's own Profile.at and
+            # Path.sample bit for bit): one call per segment cost most of loading a long show in
+            # Python overhead.
+            used = np.unique(seg)
+            part = [segments[i].motion for i in used.tolist()]
+            r = np.searchsorted(used, seg)
+            local = times[go] - starts[seg]
+            s_at, sdot = ProfileTables([m.profile for m in part]).at(r, local)
+            smp = PathTable([m.path for m in part]).sample(r, s_at)  # type: ignore[misc]
+            x[go], y[go], h[go] = smp.x, smp.y, smp.heading
+            signed = sdot * smp.gear
+            durations = np.array([m.profile.duration for m in part])
+            signed[local > durations[r]] = 0.0  # waiting past its end: at rest
+            v[go] = signed
+            k[go] = smp.curvature
     rtype = decl.type
     omega = np.degrees(v * k)
     half_track = rtype.track_width / 2.0

@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ccr.ir import PathTable, Pose, Profile, heading_difference
+from ccr.ir.motion import ProfileTables
 from ccr.schedule import Plan, RobotPlan, sample_times
 from ccr.verify.footprint import FloatArray, footprint_corners, footprint_extent, footprint_radius
 
@@ -175,12 +176,12 @@ class _ProfileTable:
     """
 
     def __init__(self, profiles: list[Profile]) -> None:
-        tables = [p.tabulation()[:2] for p in profiles]  # one tabulation each: t and s
-        sizes = np.array([t.size for t, _ in tables], dtype=np.intp)
-        self.first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp) if tables else sizes
-        self.last = self.first + sizes - 1
-        self.t = np.concatenate([t for t, _ in tables]) if tables else np.zeros(0)
-        self.s = np.concatenate([s for _, s in tables]) if tables else np.zeros(0)
+        # Every tabulation at once (t and s, equal to each profile's own bit for bit): one
+        # tabulation() call per segment was most of building a long show's motions.
+        tables = ProfileTables(profiles, speeds=False)
+        sizes = tables.size
+        self.first, self.last = tables.first, tables.last
+        self.t, self.s = tables.t, tables.s
         self.duration = np.array([p.duration for p in profiles], dtype=np.float64)
         # Profiles are tabulated at (nearly) uniform steps: the knot a time falls in is first
         # guessed from its fraction of the duration, then corrected exactly in :meth:`progress`.

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import ccr.ir.motion as motion_module
 from ccr.defaults import PROFILE_STEP
 from ccr.ir import Profile
-from ccr.ir.motion import evaluate_pieces, with_accelerations
+from ccr.ir.motion import ProfileTables, evaluate_pieces, with_accelerations
 
 jerk_pieces = st.lists(
     st.tuples(st.floats(0.0, 15.0), st.floats(-2.0, 2.0)),
@@ -75,3 +75,52 @@ def test_the_tabulation_is_not_kept() -> None:
     profile.at(np.array([45.0]))
     kept = [getattr(profile, name) for name in Profile.__slots__ if name != "pieces"]
     assert all(not isinstance(value, np.ndarray) or value.size < 10 for value in kept), kept
+
+
+profile_specs = st.lists(
+    st.tuples(jerk_pieces, st.sampled_from([0.0, 0.05, 0.3]), st.floats(0.0, 5.0), queries), min_size=1, max_size=8
+)
+
+
+@pytest.mark.parametrize("chunk", [3, 1 << 17])
+@settings(max_examples=40, deadline=None)
+@given(specs=profile_specs)
+def test_profile_tables_equal_each_profile_bit_for_bit(
+    chunk: int, specs: list[tuple[list[tuple[float, float]], float, float, list[float]]]
+) -> None:
+    """ProfileTables: every table is its profile's tabulation and ``at`` is ``Profile.at``, bit for
+    bit, whatever the profiles beside it and however they are cut into chunks."""
+    kept_chunk = motion_module._TABLE_CHUNK
+    motion_module._TABLE_CHUNK = chunk  # chunks of one profile each (the budget is below any table)
+    try:
+        profiles = [Profile(with_accelerations(jerks), v0, length) for jerks, v0, length, _ in specs]
+        # Profiles that are already exact ones and that the clean-up changes (s falling back).
+        profiles.append(Profile(((0.3, 0.0, 0.0),), 0.0, 0.0))
+        profiles.append(Profile(((0.4, -1.0, 0.0),), 0.2, 0.01))
+        profiles.append(Profile((), 0.0, 0.0))
+        tables = ProfileTables(profiles)
+    finally:
+        motion_module._TABLE_CHUNK = kept_chunk
+    seg: list[int] = []
+    times: list[float] = []
+    for i, p in enumerate(profiles):
+        t, s, v, _ = p.tabulation()
+        a, b = int(tables.first[i]), int(tables.last[i]) + 1
+        assert np.array_equal(tables.t[a:b], t)
+        assert np.array_equal(tables.s[a:b], s)
+        assert np.array_equal(tables.v[a:b], v)
+        fractions = specs[i][3] if i < len(specs) else [0.0, 0.5, 1.0, 1.1]
+        # Spread over the profile, on its table's own times, and clustered deep inside it.
+        for ts in (np.array(fractions) * p.duration, t[:: max(1, t.size // 7)], t[-1] * 0.7 + np.array(fractions) * 0.01):
+            seg.extend([i] * len(ts))
+            times.extend(ts.tolist())
+    seg_a = np.array(seg, dtype=np.intp)
+    times_a = np.array(times)
+    order = np.random.default_rng(len(times)).permutation(len(times))  # not grouped by profile
+    s_all, v_all = tables.at(seg_a[order], times_a[order])
+    for i, p in enumerate(profiles):
+        mine = order[seg_a[order] == i]
+        pick = seg_a[order] == i
+        s_own, v_own = p.at(times_a[mine])
+        assert np.array_equal(s_all[pick], s_own)
+        assert np.array_equal(v_all[pick], v_own)
