@@ -270,6 +270,48 @@ class _Reader:
         return decl, tuple(segments)
 
     def segment(self, robot: str, index: int, value: Any) -> PlannedSegment:
+        """One planned segment: read by :meth:`_segment_fast`, or, for anything it does not
+        expect, by :meth:`_segment_checked`, which validates every field and names the wrong one."""
+        try:
+            return self._segment_fast(robot, index, value)
+        except Exception:  # whatever is unusual, the checked reader decides (and explains)
+            return self._segment_checked(robot, index, value)
+
+    def _segment_fast(self, robot: str, index: int, value: Any) -> PlannedSegment:
+        """:meth:`_segment_checked` for a segment exactly as CCR writes it, without its per-field
+        bookkeeping (most of loading a long show): it accepts only what the checked reader accepts
+        and gives the same values; anything else raises, and the checked reader reads it again."""
+        mj = value["motion"]
+        if type(value) is not dict or type(mj) is not dict:
+            raise _UnusualError
+        sp = mj["speed"]
+        if type(sp) is not dict:
+            raise _UnusualError
+        speed = SpeedSettings(_finite(sp["max_speed"]), _finite(sp["acceleration"]), _finite(sp["deceleration"]))
+        control = parse_control(value.get("control"))
+        path_json = mj["path"]
+        path = None if path_json is None else _fast_path(path_json)
+        profile = _fast_profile(mj["profile"])
+        kind = value["kind"]
+        if type(kind) is not str:
+            raise _UnusualError
+        seg = Segment(
+            robot,
+            index,
+            kind,
+            _fast_src(value["src"]),
+            _fast_pose(mj["start"]),
+            _fast_pose(mj["end"]),
+            self.spec(mj["spec"]),
+            speed,
+            control,
+        )
+        t_start, t_end = _finite(mj["t_start"]), _finite(mj["t_end"])
+        if t_end < t_start:
+            raise _UnusualError
+        return PlannedSegment(seg, Motion(seg, path, profile), t_start, t_end)
+
+    def _segment_checked(self, robot: str, index: int, value: Any) -> PlannedSegment:
         if not isinstance(value, dict) or "motion" not in value:
             raise self.fail("segment without its exact motion (written by CCR before plans could be loaded)")
         mj = self.get(value, "motion", dict)
@@ -394,6 +436,82 @@ class _Reader:
             )
         except ValueError as exc:
             raise self.fail(str(exc)) from None
+
+
+class _UnusualError(Exception):
+    """Raised by the fast segment reader for anything it leaves to the checked one."""
+
+
+def _finite(value: Any) -> float:
+    """:meth:`_Reader.num` for the numbers CCR writes (floats, ints); raises for anything else."""
+    if type(value) is float:
+        if value - value != 0.0:  # inf or nan
+            raise _UnusualError
+        return value
+    if type(value) is int:
+        return float(value)
+    raise _UnusualError
+
+
+def _fast_pose(value: Any) -> Pose:
+    if type(value) is not dict:
+        raise _UnusualError
+    return Pose(_finite(value["x"]), _finite(value["y"]), _finite(value["heading"]))
+
+
+def _fast_src(value: Any) -> SrcLoc | None:
+    if value is None:
+        return None
+    file = value["file"]
+    if type(value) is not dict or type(file) is not str:
+        raise _UnusualError
+    return SrcLoc(file, int(_finite(value["line"])))
+
+
+def _fast_gear(value: float) -> Gear:
+    if value == 1:
+        return 1
+    if value == -1:
+        return -1
+    raise _UnusualError
+
+
+def _fast_path(value: Any) -> Path:
+    if type(value) is not dict:
+        raise _UnusualError
+    start = _fast_pose(value["start"])
+    raw = value["pieces"]
+    if type(raw) is not list:
+        raise _UnusualError
+    pieces = []
+    for part in raw:
+        if type(part) is not list or len(part) != 4:
+            raise _UnusualError
+        gear, length, k0, k1 = (_finite(x) for x in part)
+        if length < 0:
+            raise _UnusualError
+        pieces.append(PathPiece(_fast_gear(gear), length, k0, k1))
+    return Path(start, tuple(pieces))
+
+
+def _fast_profile(value: Any) -> Profile:
+    if type(value) is not dict:
+        raise _UnusualError
+    raw = value["pieces"]
+    if type(raw) is not list:
+        raise _UnusualError
+    pieces = []
+    for part in raw:
+        if type(part) is not list or len(part) != 3:
+            raise _UnusualError
+        d, a0, j = (_finite(x) for x in part)
+        if d < 0:
+            raise _UnusualError
+        pieces.append((d, a0, j))
+    v0, length = _finite(value["v0"]), _finite(value["length"])
+    if v0 < 0 or length < 0:
+        raise _UnusualError
+    return Profile(tuple(pieces), v0, length)
 
 
 def _exact_times(
