@@ -382,6 +382,15 @@ class ProfileTables:
         return out
 
 
+def end_speeds(profiles: Sequence[Profile]) -> list[float]:
+    """``[p.end_speed for p in profiles]`` in one numpy pass (the same operations, elementwise)."""
+    if not profiles:
+        return []
+    at = np.array([p.duration for p in profiles], dtype=np.float64)  # the tabulation's last time
+    _, v = _evaluate_many(profiles, np.arange(len(profiles), dtype=np.intp), at)
+    return [x if x > 1e-9 else 0.0 for x in np.maximum(v, 0.0).tolist()]
+
+
 #: Table samples tabulated at once by :class:`ProfileTables` (its intermediates are a few MB).
 _TABLE_CHUNK = 1 << 17
 

@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from ccr.defaults import CONTROL_PERIOD
 from ccr.diagnostics import Diagnostic, error
+from ccr.ir.motion import end_speeds
 from ccr.schedule import Plan, RobotPlan
 from ccr.verify.footprint import FloatArray
 
@@ -80,6 +81,8 @@ def _curvature_joints(rp: RobotPlan) -> list[_Joint]:
     joints: list[_Joint] = []
     prev_k: float | None = None
     prev_end_speed = 0.0
+    # Every end speed at once: one Profile.end_speed call per segment was most of this check.
+    ends = end_speeds([ps.motion.profile for ps in rp.segments])
     for j, ps in enumerate(rp.segments):
         path = ps.motion.path
         prof = ps.motion.profile
@@ -105,7 +108,7 @@ def _curvature_joints(rp: RobotPlan) -> list[_Joint]:
             if v > 0.0:
                 joints.append(_Joint(ps.t_start + t_local, v * dk * per_m, j))
         prev_k = pieces[-1].k_end
-        prev_end_speed = prof.end_speed
+        prev_end_speed = ends[j]
     return joints
 
 

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import ccr.ir.motion as motion_module
 from ccr.defaults import PROFILE_STEP
 from ccr.ir import Profile
-from ccr.ir.motion import ProfileTables, evaluate_pieces, with_accelerations
+from ccr.ir.motion import ProfileTables, end_speeds, evaluate_pieces, with_accelerations
 
 jerk_pieces = st.lists(
     st.tuples(st.floats(0.0, 15.0), st.floats(-2.0, 2.0)),
@@ -124,3 +124,14 @@ def test_profile_tables_equal_each_profile_bit_for_bit(
         s_own, v_own = p.at(times_a[mine])
         assert np.array_equal(s_all[pick], s_own)
         assert np.array_equal(v_all[pick], v_own)
+
+
+@settings(max_examples=40, deadline=None)
+@given(specs=profile_specs)
+def test_end_speeds_equal_each_profiles_end_speed(
+    specs: list[tuple[list[tuple[float, float]], float, float, list[float]]],
+) -> None:
+    profiles = [Profile(with_accelerations(jerks), v0, length) for jerks, v0, length, _ in specs]
+    profiles += [Profile((), 0.3, 0.0), Profile(((0.5, 0.0, 0.0),), 0.2, 0.1)]  # a hand-over speed kept
+    assert end_speeds(profiles) == [p.end_speed for p in profiles]
+    assert end_speeds([]) == []
