@@ -79,7 +79,9 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
     except json.JSONDecodeError as exc:
         raise PlanFileError(f"{where}:{exc.lineno}: not JSON ({exc.msg}); is this a plan.json?") from None
     del text  # the text is no longer needed while the samples are evaluated
-    return plan_from_json(data, where)
+    # The document is this function's own: each robot's part of it is dropped once read, so the
+    # parsed JSON (several times the plan's objects) is gone before the samples are evaluated.
+    return _Reader(where).plan(data, consume=True)
 
 
 def plan_from_json(data: object, where: str = "plan.json") -> Plan:
@@ -147,7 +149,8 @@ class _Reader:
             self.get(value, "x", self.num), self.get(value, "y", self.num), self.get(value, "heading", self.num)
         )
 
-    def plan(self, data: object) -> Plan:
+    def plan(self, data: object, consume: bool = False) -> Plan:
+        """The plan of the document ``data``; ``consume`` drops each robot's entry of it once read."""
         if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
             raise PlanFileError(
                 f'{self.where}: not a CCR plan (no "format": "{PLAN_FORMAT}"); '
@@ -169,9 +172,11 @@ class _Reader:
         barriers = [self.barrier(i, b) for i, b in enumerate(barriers_json)]
         self.at.append("robots")
         parsed: list[tuple[RobotDecl, tuple[PlannedSegment, ...]]] = []
-        for i, rj in enumerate(robots_json):
+        for i in range(len(robots_json)):
             self.at.append(str(i))
-            parsed.append(self.robot(rj))
+            parsed.append(self.robot(robots_json[i]))
+            if consume:
+                robots_json[i] = None
             self.at.pop()
         self.at.pop()
         names = [decl.name for decl, _ in parsed]
