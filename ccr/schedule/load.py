@@ -9,6 +9,7 @@ Samples are re-evaluated from the motions rather than read back (the file's are 
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import os
@@ -73,15 +74,25 @@ def load_plan(path: str | os.PathLike[str]) -> Plan:
         raise PlanFileError(f"{where}: is a folder; give the plan.json inside it") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise PlanFileError(f"{where}: cannot read it ({exc})") from None
+    # Loading creates millions of objects and no garbage cycles; the cyclic collector, run every
+    # few hundred allocations, went over the growing heap again and again (a third of loading a
+    # long show's plan).  It is paused while the plan is built, as it was found if it ran.
+    collecting = gc.isenabled()
+    gc.disable()
     try:
-        # The sample arrays are skipped, not built: the plan re-evaluates them from its motions.
-        data = loads_plan(text)
-    except json.JSONDecodeError as exc:
-        raise PlanFileError(f"{where}:{exc.lineno}: not JSON ({exc.msg}); is this a plan.json?") from None
-    del text  # the text is no longer needed while the samples are evaluated
-    # The document is this function's own: each robot's part of it is dropped once read, so the
-    # parsed JSON (several times the plan's objects) is gone before the samples are evaluated.
-    return _Reader(where).plan(data, consume=True)
+        try:
+            # The sample arrays are skipped, not built: the plan re-evaluates them from its motions.
+            data = loads_plan(text)
+        except json.JSONDecodeError as exc:
+            raise PlanFileError(f"{where}:{exc.lineno}: not JSON ({exc.msg}); is this a plan.json?") from None
+        del text  # the text is no longer needed while the samples are evaluated
+        # The document is this function's own: each robot's part of it is dropped once read, so
+        # the parsed JSON (several times the plan's objects) is gone before the samples are
+        # evaluated.
+        return _Reader(where).plan(data, consume=True)
+    finally:
+        if collecting:
+            gc.enable()
 
 
 def plan_from_json(data: object, where: str = "plan.json") -> Plan:
