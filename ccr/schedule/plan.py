@@ -371,7 +371,7 @@ def evaluate_robot(
             r = np.searchsorted(used, seg)
             local = times[go] - starts[seg]
             s_at, sdot = ProfileTables([m.profile for m in part]).at(r, local)
-            smp = PathTable([m.path for m in part]).sample(r, s_at)  # type: ignore[misc]
+            smp = PathTable([m.path for m in part]).sample(r, s_at)
             x[go], y[go], h[go] = smp.x, smp.y, smp.heading
             signed = sdot * smp.gear
             durations = np.array([m.profile.duration for m in part])

@@ -73,7 +73,7 @@ def test_the_fast_reader_reads_what_the_checked_one_reads(document: dict[str, An
 
 #: Values a segment's field may be replaced by: what CCR writes (floats, ints) and what it never
 #: does (bools, text, non-finite numbers, negatives, nothing, wrong shapes).
-odd_values = st.one_of(
+odd_values: st.SearchStrategy[Any] = st.one_of(
     st.sampled_from([True, False, None, "1", -1, 0, 1, 2, -0.5, 1e308, [], {}, [1.0, 0.0, 0.0]]),
     st.floats(allow_nan=False, allow_infinity=False),
     st.integers(-3, 3),
