@@ -19,18 +19,33 @@ The steps of :func:`optimal_phase`:
    under the phase's lowest limit.
 
 On lines and arcs this is a single Ruckig call, which is time-optimal under the jerk limit.
+
+**Holds at curvature jumps.**  Where curvature jumps while the robot moves, one wheel's speed
+steps by ``v |dk| b/2``; the jump's cap (:func:`ccr.optimize.limits.joint_speed_limit`) lets
+that step use one control period's whole acceleration, so the profile must not accelerate in the
+same period.  Each jump inside a phase therefore gets a *hold*: a stretch of one control period's
+travel on either side where the speed is constant (:func:`_holds`); an ``=`` hand-over across a
+jump holds the hand-over speed for a period at the end of the phase before it and at the start
+of the one after (``hold``).  A hold is a flat cell whose limit is lowered to the lowest speed the
+envelope allows over it (:meth:`_Planner.held`), so the envelope touches it and its ends become
+the anchors of a plateau that is cruised; the cell's own acceleration bound never binds, so the
+running minimum of the envelope does not spread it to what follows (a hold is a stretch of
+constant speed, not a window of reduced acceleration).
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from ruckig import RuckigError
 
+from ccr.defaults import CONTROL_PERIOD
 from ccr.ir import FloatArray
+from ccr.ir.motion import evaluate_pieces, with_accelerations
 from ccr.optimize.jerk import (
     TINY,
     JerkPiece,
@@ -42,7 +57,7 @@ from ccr.optimize.jerk import (
     transition,
     transition_distance,
 )
-from ccr.optimize.limits import LimitCurve, Phase, run_min
+from ccr.optimize.limits import Cell, LimitCurve, Phase, run_min
 
 #: Relative room left below the speed a join could just reach, so Ruckig's own tolerances never
 #: find the join a hair too short (it then cruises for a few micrometres instead).
@@ -50,8 +65,20 @@ _ROOM = 1e-6
 #: Bisection steps for the highest constant cap of a join that would otherwise cross the limit.
 _CAP_STEPS = 10
 
+#: Rounds of lowering holds to the envelope (each round only lowers them; they settle in one or
+#: two unless holds interact).
+_HOLD_ROUNDS = 6
+#: A hold the envelope allows less than this speed (m/s) cannot be cruised (it touches a
+#: standstill at a phase end); it is dropped and the jump keeps only its cap.
+_HOLD_MIN_SPEED = 1e-6
+
+#: A hold is kept where the acceleration stays below this (m/s^2): rounding only.
+_HOLD_ACCEL = 1e-6
+
 #: An anchor of the profile: (local s m, speed m/s).
 Anchor = tuple[float, float]
+#: A hold: (begin s, end s, speed cap m/s), local to the phase.
+Hold = tuple[float, float, float]
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,23 +130,83 @@ class _Join:
     dmax: float
 
 
-def optimal_phase(phase: Phase, vmax: float, v0: float, v1: float, bounds: Bounds) -> tuple[list[JerkPiece], float]:
-    """Time-optimal pieces over the phase from speed v0 to (at most) v1; returns the end speed."""
+def optimal_phase(
+    phase: Phase, vmax: float, v0: float, v1: float, bounds: Bounds, hold: tuple[float, float] = (0.0, 0.0)
+) -> tuple[list[JerkPiece], float]:
+    """Time-optimal pieces over the phase from speed v0 to (at most) v1; returns the end speed.
+
+    ``hold`` is how long (s) the start speed v0 and the end speed are held at the phase's start
+    and end: a control period where an ``=`` hand-over crosses a curvature jump, else 0.
+    """
     curve = LimitCurve(phase, vmax)
     length, acc_all, jerk = curve.length, curve.uniform_accel, bounds.jerk
     # The end speed cannot exceed what the phase lets the robot reach from v0.
     v1 = min(v1, reachable_within(v0, length, min(bounds.start, acc_all), jerk))
-    if curve.distinct_limits == 1:
+    holds = _holds(curve, v0, v1, hold)
+    if curve.distinct_limits == 1 and not holds:
         lim = curve.cells[0].limit
         return ruckig_pieces(v0, v1, length, lim, min(bounds.start, acc_all), min(bounds.stop, acc_all), jerk), v1
     for tier in TIERS:
-        pieces, end = _Planner(curve, bounds, tier).plan(v0, v1)
-        if not curve.crosses(pieces, v0, 0.0, length):
+        planner = _Planner(curve, bounds, tier)
+        if holds:
+            planner.held(phase, vmax, v0, v1, holds)
+        pieces, end = planner.plan(v0, v1)
+        if not planner.curve.crosses(pieces, v0, 0.0, length) and planner.holds_kept(pieces, v0):
             return pieces, end
     # The last resort, always within the limits: one move under the phase's lowest limit.
     top = min(c.limit for c in curve.cells)
     v1 = min(v1, top)
     return ruckig_pieces(min(v0, top), v1, length, top, min(bounds.start, acc_all), min(bounds.stop, acc_all), jerk), v1
+
+
+def _merged(holds: list[Hold]) -> list[Hold]:
+    """Holds sorted, overlapping ones merged (one constant speed over both, the lower cap)."""
+    out: list[Hold] = []
+    for b, e, cap in sorted(holds):
+        if out and b <= out[-1][1] + 1e-12:
+            pb, pe, pc = out[-1]
+            out[-1] = (pb, max(pe, e), min(pc, cap))
+        else:
+            out.append((b, e, cap))
+    return out
+
+
+@dataclass(slots=True)
+class _HoldSource:
+    """What asks for a hold: a jump at ``at`` (held for ``period`` on both sides) or a held
+    phase start (``side`` -1) or end (+1), with the speed it is held at so far."""
+
+    at: float
+    side: int
+    period: float
+    speed: float
+
+    def stretch(self, length: float) -> Hold:
+        """Where the speed is held: one period's travel at the hold's speed."""
+        d = self.period * self.speed
+        if self.side < 0:
+            return (0.0, min(length / 4.0, d), self.speed)
+        if self.side > 0:
+            return (length - min(length / 4.0, d), length, self.speed)
+        return (max(0.0, self.at - d), min(length, self.at + d), self.speed)
+
+
+def _holds(curve: LimitCurve, v0: float, v1: float, hold: tuple[float, float]) -> list[_HoldSource]:
+    """What asks a phase for stretches of constant speed: every curvature jump inside it (at its
+    cap at first; :meth:`_Planner.held` lowers it to the speed it is driven at), and the held
+    start and end speeds."""
+    length = curve.length
+    out = [
+        _HoldSource(c.begin, 0, CONTROL_PERIOD, c.limit)
+        for c in curve.cells
+        if c.begin == c.end and 0.0 < c.begin < length
+    ]
+    t_in, t_out = hold
+    if t_in > 0.0 and v0 > 0.0:
+        out.append(_HoldSource(0.0, -1, t_in, v0))
+    if t_out > 0.0 and v1 > 0.0:
+        out.append(_HoldSource(length, 1, t_out, v1))
+    return out
 
 
 def plateau_anchors(grid: FloatArray, envelope: FloatArray, lim: FloatArray, v0: float, v1: float) -> list[Anchor]:
@@ -192,6 +279,62 @@ class _Planner:
     pieces: list[JerkPiece] = field(default_factory=list)
     #: (index in pieces, start s) of the plateau just driven, if the last stretch was one
     cruise: tuple[int, float] | None = None
+    #: The stretches held at constant speed (see the module's notes), sorted.
+    holds: list[Hold] = field(default_factory=list)
+
+    def held(self, phase: Phase, vmax: float, v0: float, v1: float, sources: list[_HoldSource]) -> None:
+        """Plan on the phase with its holds: each a flat cell at the lowest speed the envelope
+        allows over it, one period's travel at that speed wide.
+
+        Lowering one hold can lower the envelope over another, so this repeats until nothing
+        drops.  A hold of the start or end speed that cannot be kept at it, and a jump's hold
+        the envelope brings to a standstill, are dropped.
+        """
+        live = [replace(src) for src in sources]  # each tier lowers its own copies
+        base = self.curve
+        for _ in range(_HOLD_ROUNDS):
+            holds = _merged([src.stretch(base.length) for src in live])
+            cells = tuple(Cell(b, e, cap, math.inf, 1.0, 0.0) for b, e, cap in holds)
+            self.curve = LimitCurve(Phase(phase.s0, phase.length, phase.cells + cells, phase.top,
+                                          phase.accel, phase.motor), vmax)
+            env = self.envelope(v0, v1)
+            changed = False
+            kept: list[_HoldSource] = []
+            for src in live:
+                b, e, _ = src.stretch(base.length)
+                inside = (self.curve.grid >= b - 1e-12) & (self.curve.grid <= e + 1e-12)
+                low = float(np.min(env[inside])) if inside.any() else src.speed
+                if low < src.speed * (1.0 - 1e-9):
+                    changed = True
+                    if src.side != 0 or low < _HOLD_MIN_SPEED:
+                        continue  # the end speed itself cannot be held, or a standstill
+                    src.speed = low
+                kept.append(src)
+            live = kept
+            if not changed:
+                break
+        self.holds = _merged([src.stretch(base.length) for src in live])
+        cells = tuple(Cell(b, e, cap, math.inf, 1.0, 0.0) for b, e, cap in self.holds)
+        self.curve = LimitCurve(Phase(phase.s0, phase.length, phase.cells + cells, phase.top,
+                                      phase.accel, phase.motor), vmax)
+
+    def _is_held(self, sa: float, sb: float) -> bool:
+        """Whether the stretch [sa, sb] overlaps a hold."""
+        return any(sa < e - 1e-12 and sb > b + 1e-12 for b, e, _ in self.holds)
+
+    def holds_kept(self, pieces: Sequence[JerkPiece], v0: float) -> bool:
+        """Whether the pieces drive every hold at zero acceleration (checked every millisecond)."""
+        if not self.holds:
+            return True
+        full = with_accelerations(pieces)
+        tk = np.concatenate([[0.0], np.cumsum([p[0] for p in full])])
+        t = np.union1d(np.arange(0.0, tk[-1], 0.001), tk)
+        s, _, a = evaluate_pieces(full, v0, t)
+        for b, e, _ in self.holds:
+            inside = (s > b + 1e-9) & (s < e - 1e-9)
+            if np.any(np.abs(a[inside]) > _HOLD_ACCEL):
+                return False
+        return True
 
     def plan(self, v0: float, v1: float) -> tuple[list[JerkPiece], float]:
         """Envelope, anchors, settle, drive; returns the pieces and the end speed."""
@@ -252,7 +395,8 @@ class _Planner:
             low = self.curve.lowest_between(sa, sb, min(va, vb))
             if va > 0.0 and abs(va - vb) <= 1e-12 and low >= va - 1e-12:
                 self.pieces.append(((sb - sa) / va, 0.0))  # a plateau: cruise
-                self.cruise = (len(self.pieces) - 1, sa)
+                # A brake that starts earlier may not start inside a hold.
+                self.cruise = None if self._is_held(sa, sb) else (len(self.pieces) - 1, sa)
                 continue
             prev_cruise, self.cruise = self.cruise, None
             self.join(anchors, idx, low, prev_cruise)
@@ -359,6 +503,7 @@ class _Planner:
         nxt = anchors[j.index + 2] if j.index + 2 < len(anchors) else None
         if (
             nxt is not None
+            and not self._is_held(j.sb, nxt[0])
             and abs(nxt[1] - j.vb) <= 1e-12
             and self.curve.lowest_between(j.sb, nxt[0], math.inf) >= j.vb - 1e-12
         ):
