@@ -281,6 +281,8 @@ class _Planner:
     cruise: tuple[int, float] | None = None
     #: The stretches held at constant speed (see the module's notes), sorted.
     holds: list[Hold] = field(default_factory=list)
+    #: The envelope the anchors were taken from (set by :meth:`plan`).
+    envelope_cache: FloatArray | None = None
 
     def held(self, phase: Phase, vmax: float, v0: float, v1: float, sources: list[_HoldSource]) -> None:
         """Plan on the phase with its holds: each a flat cell at the lowest speed the envelope
@@ -318,6 +320,18 @@ class _Planner:
         self.curve = LimitCurve(Phase(phase.s0, phase.length, phase.cells + cells, phase.top,
                                       phase.accel, phase.motor), vmax)
 
+    def _rises(self, sa: float, sb: float, speed: float) -> bool:
+        """Whether the envelope rises above ``speed`` between two anchors at that speed, of which
+        one ends a hold (a hold at a phase end is no plateau of the limit: between it and the
+        next anchor the robot may speed up).  Without holds two anchors at one speed are the
+        ends of plateaus and the stretch between them is cruised, as before holds existed."""
+        if self.envelope_cache is None or not any(
+            abs(sa - e) <= 1e-12 or abs(sb - b) <= 1e-12 for b, e, _ in self.holds
+        ):
+            return False
+        inner = self.curve.strictly_between(sa, sb)
+        return bool(inner.any() and np.max(self.envelope_cache[inner]) > speed * (1.0 + 1e-9))
+
     def _is_held(self, sa: float, sb: float) -> bool:
         """Whether the stretch [sa, sb] overlaps a hold."""
         return any(sa < e - 1e-12 and sb > b + 1e-12 for b, e, _ in self.holds)
@@ -338,7 +352,8 @@ class _Planner:
 
     def plan(self, v0: float, v1: float) -> tuple[list[JerkPiece], float]:
         """Envelope, anchors, settle, drive; returns the pieces and the end speed."""
-        anchors = plateau_anchors(self.curve.grid, self.envelope(v0, v1), self.curve.lim, v0, v1)
+        self.envelope_cache = self.envelope(v0, v1)
+        anchors = plateau_anchors(self.curve.grid, self.envelope_cache, self.curve.lim, v0, v1)
         self.settle(anchors)
         self.drive(anchors)
         return self.pieces, anchors[-1][1]
@@ -393,7 +408,7 @@ class _Planner:
                 anchors[idx + 1] = (sb, va)
                 continue
             low = self.curve.lowest_between(sa, sb, min(va, vb))
-            if va > 0.0 and abs(va - vb) <= 1e-12 and low >= va - 1e-12:
+            if va > 0.0 and abs(va - vb) <= 1e-12 and low >= va - 1e-12 and not self._rises(sa, sb, va):
                 self.pieces.append(((sb - sa) / va, 0.0))  # a plateau: cruise
                 # A brake that starts earlier may not start inside a hold.
                 self.cruise = None if self._is_held(sa, sb) else (len(self.pieces) - 1, sa)

@@ -81,16 +81,27 @@ class _Segment:
 
 
 def _profile_phase(
-    acc: _Segment, segment: Segment, sub: ControlPlan, phase: Phase, v0: float, v1: float, jerk: float
+    acc: _Segment,
+    segment: Segment,
+    sub: ControlPlan,
+    phase: Phase,
+    v0: float,
+    v1: float,
+    jerk: float,
+    hold: tuple[float, float] = (0.0, 0.0),
 ) -> None:
-    """Profile one gear phase of ``segment`` by its share ``sub`` of the control string."""
+    """Profile one gear phase of ``segment`` by its share ``sub`` of the control string.
+
+    ``hold`` (s) holds the start and end speeds of a shapeless phase where an ``=`` hand-over
+    crosses a curvature jump (:func:`optimal_phase`).
+    """
     speed = segment.speed
     if sub.shapeless:
         # Requested bounds only: each stretch adds the physical bound of where it drives.
         a_start = math.inf if sub.start == "hard" else speed.acceleration
         d_end = math.inf if sub.end == "hard" else speed.deceleration
         bounds = Bounds(a_start, speed.acceleration, speed.deceleration, d_end, jerk)
-        acc.add_phase(optimal_phase(phase, speed.max_speed, v0, v1, bounds)[0])
+        acc.add_phase(optimal_phase(phase, speed.max_speed, v0, v1, bounds, hold)[0])
         return
     a_phys = phase.accel
     a_norm = min(speed.acceleration, a_phys)
@@ -140,11 +151,14 @@ def profile_segment(
     rtype: RobotType,
     v_in: float = 0.0,
     v_out: float = 0.0,
+    hold: tuple[float, float] = (0.0, 0.0),
 ) -> SegmentProfile:
     """Profile one move along ``path``, starting at ``v_in`` and ending at (at most) ``v_out``.
 
     ``v_in`` is used only when the control string starts with ``=``, ``v_out`` only when it
     ends with ``=``; the caller (:func:`profile_chain`) keeps both within the joint's limits.
+    ``hold`` is how long (s) ``v_in`` and the end speed are held where the joint's curvature
+    jumps (a control period; see :func:`_joint_hold`).
     """
     plan = segment.control
     phases = gear_phases(path, rtype)
@@ -155,8 +169,10 @@ def profile_segment(
     acc = _Segment()
     for n, (phase, sub) in enumerate(zip(phases, plans, strict=True)):
         v0 = start_speed if n == 0 else 0.0
-        v1 = v_out if (n == len(phases) - 1 and sub.end == "handover") else 0.0
-        _profile_phase(acc, segment, sub, phase, v0, v1, rtype.max_jerk)
+        last = n == len(phases) - 1
+        v1 = v_out if (last and sub.end == "handover") else 0.0
+        held = (hold[0] if n == 0 else 0.0, hold[1] if last else 0.0)
+        _profile_phase(acc, segment, sub, phase, v0, v1, rtype.max_jerk, held)
     profile = Profile.from_jerks(acc.pieces, start_speed, path.length)
     diagnostics = _string_warnings(segment, path, phases, acc)
     return SegmentProfile(profile, tuple(diagnostics), tuple(acc.intervals), acc.scale, tuple(acc.ramps))
@@ -196,6 +212,15 @@ def _handover_speed(before: Segment, path_before: Path, after: Segment, path_aft
     decel = min(after.speed.deceleration, nxt.accel)
     stop = reachable_within(0.0, 0.5 * nxt.length, decel, rtype.max_jerk)
     return min(cap, stop)
+
+
+def _joint_hold(path_before: Path, path_after: Path) -> float:
+    """How long (s) both sides of an ``=`` joint hold the hand-over speed: one control period
+    where the curvature jumps, so the wheel speed's step there (up to one period's acceleration,
+    :func:`joint_speed_limit`) is all the motor is asked in that period; else 0."""
+    k0, _ = _end_state(path_before)
+    k1, _ = _start_state(path_after)
+    return CONTROL_PERIOD if abs(k1 - k0) > 1e-9 else 0.0
 
 
 #: A hand-over this much below its requested speed because of a curvature jump gets a warning.
@@ -273,6 +298,7 @@ def profile_chain_by_segment(
     profiles: list[Profile] = []
     notes: list[list[Diagnostic]] = []
     carry = 0.0
+    hold_in = 0.0
     for i, seg in enumerate(segments):
         path = paths[i]
         seg_notes: list[Diagnostic] = []
@@ -280,19 +306,21 @@ def profile_chain_by_segment(
         if path is None or seg.is_wait or path.length <= 0.0:
             duration = getattr(seg.spec, "duration", 0.0) if seg.is_wait else 0.0
             profiles.append(Profile.still(float(duration)))
-            carry = 0.0
+            carry = hold_in = 0.0
             continue
         plan = seg.control
-        v_out = 0.0
+        v_out = hold_out = 0.0
         if plan.end == "handover" and i + 1 < len(segments) and not stops_after[i]:
             nxt, nxt_path = segments[i + 1], paths[i + 1]
             if nxt_path is not None and not nxt.is_wait and nxt_path.length > 0.0 and nxt.control.start == "carry":
                 v_out = _handover_speed(seg, path, nxt, nxt_path, rtype)
+                hold_out = _joint_hold(path, nxt_path) if v_out > 0.0 else 0.0
                 slow = _slow_joint(seg, path, nxt, nxt_path, rtype, v_out)
                 if slow is not None:
                     seg_notes.append(slow)
-        result = profile_segment(seg, path, rtype, v_in=carry, v_out=v_out)
+        result = profile_segment(seg, path, rtype, v_in=carry, v_out=v_out, hold=(hold_in, hold_out))
         profiles.append(result.profile)
         seg_notes.extend(result.diagnostics)
         carry = result.profile.end_speed if v_out > 0.0 else 0.0
+        hold_in = hold_out if carry > 0.0 else 0.0
     return profiles, notes
