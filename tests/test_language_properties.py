@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ccr.compile import compile_script, compile_source
-from ccr.defaults import SIGMA_SHARE
+from ccr.defaults import CONTROL_PERIOD
 from ccr.diagnostics import CCRError
 from ccr.frontend import run_source
 from ccr.optimize.paths import END_TOL_POS
@@ -88,15 +88,13 @@ def assert_physical(plan: Plan) -> None:
         # Finite differences of a jerk-limited profile may exceed the bound by at most jerk*dt.
         slack = rtype.max_jerk * plan.dt * rtype.wheel_deg_per_metre()
         # A curvature jump (a human's Dubins word, a ``=`` joint) steps the wheels by at most one
-        # control period of acceleration (optimize.limits.joint_speed_limit), and the profile may
-        # go on accelerating in the same sample step: there the bound is twice the motor's.
-        # (Open: the planner could hold its speed for the period after a jump; see the issue-13 note.)
-        # A clothoid's curvature change moves a wheel by at most SIGMA_SHARE of the motor's
-        # acceleration per step; a step that moves it by more is a jump.
-        curving = np.abs(np.diff(s.curvature)) * np.abs(s.v[:-1]) * rtype.track_width / 2.0
-        curving *= rtype.wheel_deg_per_metre() / plan.dt
-        jump = curving > 1.05 * SIGMA_SHARE * rtype.max_wheel_acceleration
-        bound = np.where(jump, 2.0, 1.0) * rtype.max_wheel_acceleration * 1.02 + slack
+        # control period of acceleration (optimize.limits.joint_speed_limit), and the profile
+        # holds its speed for a period on both sides of it (optimize.optimal, "Holds"), so a
+        # sample step across a jump (dt is the control period) is within the motor's bound too.
+        # An ``=`` joint of a shaped move holds no speed, but its ramps start (end) there at zero
+        # acceleration, which jerk*dt covers. The 2 % is the existing margin of every step.
+        assert plan.dt == CONTROL_PERIOD
+        bound = rtype.max_wheel_acceleration * 1.02 + slack
         for wheel in (s.wheel_left, s.wheel_right):
             accel = np.abs(np.diff(wheel)) / plan.dt
             assert np.all(accel <= bound), float(accel.max())

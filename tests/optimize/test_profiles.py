@@ -173,6 +173,82 @@ def test_curvature_jumps_while_moving_are_followable(path: Path, speed: SpeedSet
             assert v_at <= cap + V_TOL
 
 
+def _jump_load(rtype: RobotType, k0: float, k1: float, v_at: float, accels: FloatArray) -> float:
+    """What a curvature jump from k0 to k1 at speed ``v_at`` asks of a wheel within one control
+    period, over what the motor gives in one: the wheel speed's step ``v |dk| b/2`` plus the
+    profile's own change of it, at most ``T (1 + |k| b/2) max|a|`` for the ``accels`` of the
+    periods before and after."""
+    half_b = rtype.track_width / 2.0
+    step = v_at * abs(k1 - k0) * half_b
+    factor = 1.0 + max(abs(k0), abs(k1)) * half_b
+    own = CONTROL_PERIOD * factor * float(np.max(np.abs(accels), initial=0.0))
+    return (step + own) / (rtype.max_acceleration * CONTROL_PERIOD)
+
+
+def _exact_time(prof: Profile, s_at: float) -> float:
+    """The time the profile passes ``s_at`` (bisection on its exact positions)."""
+    lo, hi = 0.0, prof.duration
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        s_mid = float(evaluate_pieces(prof.pieces, prof.v0, np.array([mid]))[0][0])
+        lo, hi = (mid, hi) if s_mid < s_at else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _period_accels(prof: Profile, t_at: float) -> FloatArray:
+    """The profile's exact acceleration every 0.1 ms from one control period before ``t_at`` to
+    one after (within the profile)."""
+    t = np.linspace(max(0.0, t_at - CONTROL_PERIOD), min(prof.duration, t_at + CONTROL_PERIOD), 401)
+    return evaluate_pieces(prof.pieces, prof.v0, t)[2]
+
+
+@PROPS
+@given(st.sampled_from([EV3, HUMAN]), st.data())
+def test_a_curvature_jump_asks_a_wheel_at_most_one_period_of_acceleration(rtype: RobotType, data: st.DataObject) -> None:
+    """Where curvature jumps inside a phase, the wheel speed's step and the profile's own change
+    of speed in the control periods around it together need at most one period's acceleration:
+    the profile holds its speed for a period on both sides (before, it could pass a jump at its
+    cap while accelerating, which asked up to twice the motor's acceleration)."""
+    path = data.draw(paths(rtype, jumps=True, cusps=False))
+    speed = data.draw(speeds(rtype))
+    prof = profile_segment(_segment(None, speed), path, rtype).profile
+    edges = np.cumsum([p.length for p in path.pieces])
+    for i in range(1, len(path.pieces)):
+        k0, k1 = path.pieces[i - 1].k_end, path.pieces[i].k_start
+        if abs(k1 - k0) <= 1e-9:
+            continue
+        t_at = _exact_time(prof, float(edges[i - 1]))
+        v_at = float(_exact_speed(prof, np.array([t_at]))[0])
+        assert _jump_load(rtype, k0, k1, v_at, _period_accels(prof, t_at)) <= 1.0 + REL
+
+
+@pytest.mark.parametrize("rtype", [EV3, HUMAN], ids=["ev3", "human"])
+@pytest.mark.parametrize(
+    "pieces",
+    [
+        [(1.0, 0.0), (1.0, 1.0), (1.0, 0.0)],
+        [(0.5, 2.0), (0.5, -2.0), (2.0, 0.0)],
+        [(2.0, 0.0), (0.8, 4.0)],
+    ],
+    ids=["line-arc-line", "s-bend", "into-the-tightest"],
+)
+def test_an_equals_joint_across_a_jump_asks_a_wheel_at_most_one_period(
+    rtype: RobotType, pieces: list[tuple[float, float]]
+) -> None:
+    """The same at ``=`` hand-overs between exact moves: both sides hold the hand-over speed for
+    a control period (the step is at its cap when the joint limits the speed)."""
+    paths_ = [Path(Pose(0, 0, 0), (PathPiece(1, length, k, k),)) for length, k in pieces]
+    speed = SpeedSettings(rtype.max_speed, rtype.max_acceleration, rtype.max_acceleration)
+    segs = [_segment("==", speed, i) for i in range(len(paths_))]
+    profs, _ = profile_chain(segs, paths_, rtype, [False] * len(segs))
+    for i in range(len(paths_) - 1):
+        k0, k1 = pieces[i][1], pieces[i + 1][1]
+        before, after = profs[i], profs[i + 1]
+        assert before.end_speed > 0.0
+        accels = np.concatenate([_period_accels(before, before.duration), _period_accels(after, 0.0)])
+        assert _jump_load(rtype, k0, k1, before.end_speed, accels) <= 1.0 + REL
+
+
 @PROPS
 @given(paths(), speeds(), controls)
 def test_stops_at_every_cusp(path: Path, speed: SpeedSettings, control: str | None) -> None:
