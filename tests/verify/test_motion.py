@@ -7,11 +7,11 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccr.ir import FloatArray, Scene
+from ccr.ir import FloatArray, Profile, Scene
 from ccr.ir.robot_types import EV3, HUMAN
 from ccr.schedule import evaluate_robot
 from ccr.verify.footprint import footprint_corners, footprint_extent, rect_separation, rect_signed_distance
-from ccr.verify.motion import RobotMotion, plan_grid
+from ccr.verify.motion import RobotMotion, plan_grid, tabulate_progress
 from tests.verify.plan_builder import make_plan, robot
 
 moves = st.one_of(
@@ -114,3 +114,31 @@ def test_rectangle_distances_and_extents_equal_the_array_forms() -> None:
             want = np.stack([ca[:, :, 0].min(1), ca[:, :, 1].min(1), ca[:, :, 0].max(1), ca[:, :, 1].max(1)], 1)
             assert np.array_equal(_bits(ext), _bits(want))
     assert (_array_separation(ca, cb) > 0).any() and (_array_separation(ca, cb) <= 0).any()
+
+
+profile_pieces = st.lists(
+    st.tuples(
+        st.one_of(st.just(0.0), st.floats(1e-6, 1.5)),
+        st.one_of(st.just(0.0), st.floats(-2.0, 2.0)),
+        st.one_of(st.just(0.0), st.just(-0.0), st.floats(-8.0, 8.0)),
+    ),
+    max_size=5,
+)
+profiles = st.builds(
+    Profile,
+    st.builds(tuple, profile_pieces),
+    st.one_of(st.just(0.0), st.floats(0.0, 1.0)),
+    st.floats(0.0, 3.0),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(profiles, max_size=6))
+def test_tabulating_many_profiles_at_once_equals_each_tabulation(profs: list[Profile]) -> None:
+    # Random pieces make progress fall and rise again (the running maximum), stand still
+    # (zero durations) or vanish (no pieces); every sample must be the tabulation's, bit for bit.
+    t, s, count = tabulate_progress(profs)
+    tables = [p.tabulation() for p in profs]
+    assert count.tolist() == [tt.size for tt, *_ in tables]
+    assert np.array_equal(_bits(t), _bits(np.concatenate([np.zeros(0)] + [tt for tt, *_ in tables])))
+    assert np.array_equal(_bits(s), _bits(np.concatenate([np.zeros(0)] + [ss for _, ss, *_ in tables])))
