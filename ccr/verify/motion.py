@@ -236,36 +236,8 @@ def tabulate_progress(profiles: list[Profile]) -> tuple[FloatArray, FloatArray, 
     n_prof = len(profiles)
     if n_prof == 0:
         return np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.intp)
-    n_pieces = np.array([len(p.pieces) for p in profiles], dtype=np.intp)
-    width = int(n_pieces.max()) + 1
-    flat = [piece for p in profiles for piece in p.pieces]
-    piece_d = np.zeros((n_prof, width))
-    piece_a = np.zeros((n_prof, width))
-    piece_j = np.zeros((n_prof, width))
-    piece_d3 = np.zeros((n_prof, width))
-    rows = np.repeat(np.arange(n_prof), n_pieces)
-    cols = np.arange(rows.size) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces)
-    if flat:
-        piece_d[rows, cols] = [d for d, _, _ in flat]
-        piece_a[rows, cols] = [a for _, a, _ in flat]
-        piece_j[rows, cols] = [j for _, _, j in flat]
-        piece_d3[rows, cols] = [d**3 for d, _, _ in flat]  # Python's power, as _knots takes it
-    # _knots, one piece index at a time over every profile that has that piece.
-    tk = np.zeros((n_prof, width))
-    sk = np.zeros((n_prof, width))
-    vk = np.zeros((n_prof, width))
-    ak = np.zeros((n_prof, width))
-    jk = np.zeros((n_prof, width))
-    vk[:, 0] = [p.v0 for p in profiles]
-    for i in range(width - 1):
-        on = np.flatnonzero(n_pieces > i)
-        d, a0, j, d3 = piece_d[on, i], piece_a[on, i], piece_j[on, i], piece_d3[on, i]
-        ak[on, i] = a0
-        jk[on, i] = j
-        tk[on, i + 1] = tk[on, i] + d
-        sk[on, i + 1] = sk[on, i] + vk[on, i] * d + a0 * d * d / 2.0 + j * d3 / 6.0
-        vk[on, i + 1] = vk[on, i] + a0 * d + j * d * d / 2.0
-        ak[on, i + 1] = a0 + j * d
+    n_pieces, tk, sk, vk, ak, jk = _knot_table(profiles)
+    width = tk.shape[1]
     # Profile._count and _grid: np.linspace(0, duration, count) as linspace computes it.
     duration = np.array([p.duration for p in profiles], dtype=np.float64)
     count = np.maximum(2, np.ceil(duration / PROFILE_STEP - 1e-9) + 1).astype(np.intp)
@@ -308,3 +280,41 @@ def tabulate_progress(profiles: list[Profile]) -> tuple[FloatArray, FloatArray, 
     s = np.minimum(s, length[owner])
     s[last] = length
     return t, s, count
+
+
+def _knot_table(
+    profiles: list[Profile],
+) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The piece counts and ``_knots`` of every profile, one row each (padded with zeros)."""
+    n_prof = len(profiles)
+    n_pieces = np.array([len(p.pieces) for p in profiles], dtype=np.intp)
+    width = int(n_pieces.max()) + 1
+    flat = [piece for p in profiles for piece in p.pieces]
+    piece_d = np.zeros((n_prof, width))
+    piece_a = np.zeros((n_prof, width))
+    piece_j = np.zeros((n_prof, width))
+    piece_d3 = np.zeros((n_prof, width))
+    rows = np.repeat(np.arange(n_prof), n_pieces)
+    cols = np.arange(rows.size) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces)
+    if flat:
+        piece_d[rows, cols] = [d for d, _, _ in flat]
+        piece_a[rows, cols] = [a for _, a, _ in flat]
+        piece_j[rows, cols] = [j for _, _, j in flat]
+        piece_d3[rows, cols] = [d**3 for d, _, _ in flat]  # Python's power, as _knots takes it
+    # _knots, one piece index at a time over every profile that has that piece.
+    tk = np.zeros((n_prof, width))
+    sk = np.zeros((n_prof, width))
+    vk = np.zeros((n_prof, width))
+    ak = np.zeros((n_prof, width))
+    jk = np.zeros((n_prof, width))
+    vk[:, 0] = [p.v0 for p in profiles]
+    for i in range(width - 1):
+        on = np.flatnonzero(n_pieces > i)
+        d, a0, j, d3 = piece_d[on, i], piece_a[on, i], piece_j[on, i], piece_d3[on, i]
+        ak[on, i] = a0
+        jk[on, i] = j
+        tk[on, i + 1] = tk[on, i] + d
+        sk[on, i + 1] = sk[on, i] + vk[on, i] * d + a0 * d * d / 2.0 + j * d3 / 6.0
+        vk[on, i + 1] = vk[on, i] + a0 * d + j * d * d / 2.0
+        ak[on, i + 1] = a0 + j * d
+    return n_pieces, tk, sk, vk, ak, jk
