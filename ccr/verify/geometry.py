@@ -46,7 +46,7 @@ from ccr.ir import ForbiddenArea
 from ccr.schedule import Plan, RobotPlan
 from ccr.verify.episodes import Episode, Query, Search, search_episodes
 from ccr.verify.footprint import FloatArray, footprint_extent, rect_signed_distance
-from ccr.verify.motion import RobotMotion, plan_grid
+from ccr.verify.motion import MotionFleet, RobotMotion, plan_grid
 
 __all__ = ["BLOCK_SAMPLES", "SLICE_BLOCKS", "check_geometry"]
 
@@ -301,6 +301,7 @@ class _Context:
     """What every search reads: the robots' motions, the areas' corners, the stage and clearance."""
 
     motions: list[RobotMotion]
+    fleet: MotionFleet
     area_corners: list[FloatArray]
     width: float
     depth: float
@@ -308,27 +309,30 @@ class _Context:
 
 
 class _Gather:
-    """Arguments to evaluate per robot, concatenated into one call per robot and split back."""
+    """Arguments to evaluate for many robots, concatenated into one fleet-wide call and split back."""
 
     def __init__(self) -> None:
-        self.parts: dict[int, list[tuple[npt.NDArray[Any], ...]]] = defaultdict(list)
-        self.results: dict[int, list[FloatArray]] = {}
+        self.robots: list[npt.NDArray[np.intp]] = []
+        self.parts: list[tuple[npt.NDArray[Any], ...]] = []
+        self.results: list[FloatArray] = []
 
-    def add(self, robot: int, *arrays: npt.NDArray[Any]) -> tuple[int, int]:
+    def add(self, robot: int, *arrays: npt.NDArray[Any]) -> int:
         """Ask for ``robot`` at ``arrays`` (equally long); the handle finds the answer in :meth:`get`."""
-        self.parts[robot].append(arrays)
-        return robot, len(self.parts[robot]) - 1
+        self.robots.append(np.full(arrays[0].shape[0], robot, dtype=np.intp))
+        self.parts.append(arrays)
+        return len(self.parts) - 1
 
     def run(self, evaluate: Callable[..., FloatArray]) -> None:
-        """Evaluate every robot's concatenated arguments with ``evaluate(robot, *arrays)``."""
-        for robot, parts in self.parts.items():
-            columns = [np.concatenate(column) for column in zip(*parts, strict=True)]
-            cuts = np.cumsum([p[0].shape[0] for p in parts])[:-1]
-            self.results[robot] = np.split(evaluate(robot, *columns), cuts)
+        """Evaluate every ask at once with ``evaluate(robots, *arrays)`` (elementwise: each answer
+        is the one a call for its robot alone gives)."""
+        if not self.parts:
+            return
+        columns = [np.concatenate(column) for column in zip(*self.parts, strict=True)]
+        self.results = _split(evaluate(np.concatenate(self.robots), *columns), [p[0] for p in self.parts])
 
-    def get(self, handle: tuple[int, int]) -> FloatArray:
+    def get(self, handle: int) -> FloatArray:
         """The answer to one :meth:`add`."""
-        return self.results[handle[0]][handle[1]]
+        return self.results[handle]
 
 
 def _split(values: FloatArray, parts: Sequence[FloatArray]) -> list[FloatArray]:
@@ -342,7 +346,7 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
     # The corners of every candidate range, one footprint evaluation per robot (elementwise,
     # so the same values as the whole grid's corners sliced).
     corners = _Gather()
-    asks: list[tuple[int, tuple[int, int], tuple[int, int] | None]] = []
+    asks: list[tuple[int, int, int | None]] = []
     for i, pb in enumerate(problems):
         m = ctx.motions[pb.robot]
         sl = slice(pb.s0, pb.s1 + 1)
@@ -366,8 +370,7 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
             delta = m.delta[pb.s0 : pb.s1]
         out.append((m.grid[sl], np.zeros(0), delta))
     if asks:
-        motions = ctx.motions
-        corners.run(lambda r, k: motions[r].corners_of(k))
+        corners.run(ctx.fleet.corners_of)
         ca = [corners.get(a) for _, a, _ in asks]
         cb = [
             corners.get(b) if b is not None else np.broadcast_to(ctx.area_corners[problems[i].other], c.shape)
@@ -388,7 +391,7 @@ def _answer_round(ctx: _Context, problems: Sequence[_Problem], queries: dict[int
     batching changes no result beyond the last bits of the path evaluation of clothoids.
     """
     plain, inflated, bounds = _Gather(), _Gather(), _Gather()
-    asks: dict[int, list[tuple[int, int]]] = {}
+    asks: dict[int, list[int]] = {}
     for i, (ta, tb) in queries.items():
         pb = problems[i]
         robots = (pb.robot, pb.other) if pb.kind == "pair" else (pb.robot,)
@@ -398,10 +401,10 @@ def _answer_round(ctx: _Context, problems: Sequence[_Problem], queries: dict[int
             asks[i] = [inflated.add(pb.robot, ta)]
         else:
             asks[i] = [plain.add(r, ta) for r in robots]
-    motions = ctx.motions
-    plain.run(lambda r, t: motions[r].corners_at(t))
-    inflated.run(lambda r, t: motions[r].corners_at(t, ctx.clearance))
-    bounds.run(lambda r, ta, tb: motions[r].delta_between(ta, tb))
+    fleet = ctx.fleet
+    plain.run(fleet.corners_at)
+    inflated.run(lambda r, t: fleet.corners_at(r, t, ctx.clearance))
+    bounds.run(fleet.delta_between)
     answers: dict[int, FloatArray] = {}
     near: list[tuple[int, FloatArray, FloatArray]] = []
     edges: list[tuple[int, FloatArray]] = []
@@ -531,11 +534,13 @@ def check_geometry(plan: Plan, clearance: float = 0.0, jobs: int = 1) -> list[Di
     if jobs < 1:
         raise ValueError("jobs must be >= 1")
     grid = plan_grid(plan)
-    motions = [RobotMotion(rp, grid, clearance) for rp in plan.robots]
+    # One fleet, so that a round of searches evaluates every robot together.
+    fleet = MotionFleet.build(list(plan.robots), grid, clearance)
+    motions = fleet.motions
     areas = plan.scene.forbidden_areas
     pair_blocks, area_blocks = _broad_phase(motions, areas, clearance)
     problems = _problems(motions, pair_blocks, area_blocks)
-    ctx = _Context(motions, [_area_corners(a) for a in areas], plan.scene.width, plan.scene.depth, clearance)
+    ctx = _Context(motions, fleet, [_area_corners(a) for a in areas], plan.scene.width, plan.scene.depth, clearance)
     solved = _solve_units(ctx, _units(problems), jobs)
     diags: list[Diagnostic] = []
     for pb, episodes in zip(problems, solved, strict=True):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -22,7 +23,18 @@ from ccr.ir import PathTable, Pose, Profile, heading_difference
 from ccr.schedule import Plan, RobotPlan, sample_times
 from ccr.verify.footprint import FloatArray, footprint_corners, footprint_extent, footprint_radius
 
-__all__ = ["RobotMotion", "plan_grid"]
+__all__ = ["MotionFleet", "RobotMotion", "SharedTables", "plan_grid"]
+
+
+class SharedTables(NamedTuple):
+    """Where a robot's motion lives among a fleet's (:meth:`MotionFleet.build`): the common path
+    table and the row of its first moving segment's path, and the slices of the common profile
+    tabulation (times, progress) that its segments' tabulations fill."""
+
+    paths: PathTable
+    path_offset: int
+    tab_t: FloatArray
+    tab_s: FloatArray
 
 
 def plan_grid(plan: Plan) -> FloatArray:
@@ -42,7 +54,10 @@ class RobotMotion:
     footprint corners (n, 4, 2) at arbitrary times.  Shared with timing verification.
     """
 
-    def __init__(self, rp: RobotPlan, grid: FloatArray, clearance: float = 0.0) -> None:
+    def __init__(
+        self, rp: RobotPlan, grid: FloatArray, clearance: float = 0.0, shared: SharedTables | None = None
+    ) -> None:
+        """``shared``: tables this robot's motion lives in with others' (:class:`MotionFleet`)."""
         self.plan = rp
         self.name = rp.name
         self.rtype = rp.decl.type
@@ -52,15 +67,15 @@ class RobotMotion:
         self.t_starts = np.array([ps.t_start for ps in segs], dtype=np.float64)
         self._seg_k = np.zeros(len(segs))
         self._s_start = np.zeros(len(segs))
-        self._profiles = _ProfileTable([ps.motion.profile for ps in segs])
+        self._profiles = _ProfileTable(
+            [ps.motion.profile for ps in segs], None if shared is None else (shared.tab_t, shared.tab_s)
+        )
         moving = [j for j, ps in enumerate(segs) if ps.motion.path is not None]
         self._has_path = np.zeros(len(segs), dtype=bool)
         self._has_path[moving] = True
         # Segment -> its row in the path table (waits have none).
         self._path_row = np.full(len(segs), -1, dtype=np.intp)
-        self._path_row[moving] = np.arange(len(moving))
-        self._paths = PathTable([segs[j].motion.path for j in moving])  # type: ignore[misc]
-        end_x, end_y, end_h = self._paths.end_poses()
+        end_x, end_y, end_h = self._set_paths(rp, moving, shared)
         ends = iter(zip(end_x.tolist(), end_y.tolist(), end_h.tolist(), strict=True))
         # Where a wait holds the robot: its segment's end pose.
         self._hold = np.array(
@@ -101,6 +116,20 @@ class RobotMotion:
         # The bound between consecutive samples, from one evaluation of the distance travelled.
         arc = self.arc_at(grid)
         self.delta = self._bound(grid[:-1], grid[1:], arc[:-1], arc[1:])
+
+    def _set_paths(
+        self, rp: RobotPlan, moving: list[int], shared: SharedTables | None
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The path table (own or shared) and each moving segment's row; every path's end pose."""
+        if shared is None:
+            self._paths = PathTable([rp.segments[j].motion.path for j in moving])  # type: ignore[misc]
+            offset = 0
+        else:
+            self._paths, offset = shared.paths, shared.path_offset
+        rows = np.arange(offset, offset + len(moving), dtype=np.intp)
+        self._path_row[moving] = rows
+        # Path.end_pose of every path (elementwise, so the same from a shared table).
+        return self._paths.pose(rows, self._paths.length[rows].copy())
 
     @functools.cached_property
     def corners(self) -> FloatArray:
@@ -165,6 +194,159 @@ class RobotMotion:
         return out
 
 
+class MotionFleet:
+    """Many robots' motions evaluated together: the state, footprint corners, distance travelled
+    and motion bound of robot ``robot[i]`` at time ``times[i]``, for every ``i`` in one numpy
+    pass, each equal bit for bit to that robot's :class:`RobotMotion` (every step is elementwise).
+
+    Geometry verification answers a round of its searches for all robots with one call each
+    instead of one per robot, which at hundreds of robots cost more in Python than in arithmetic.
+    The robots must share one path table (``RobotMotion(..., shared=...)``).
+    """
+
+    def __init__(self, motions: list[RobotMotion], store: tuple[FloatArray, FloatArray] | None = None) -> None:
+        """``store``: the motions' profile tabulations laid out one after another (as ``build``
+        has them), else they are moved into one."""
+        self.motions = motions
+        n_seg = np.array([m.t_starts.size for m in motions], dtype=np.intp)
+        self._seg_off = (np.cumsum(n_seg) - n_seg).astype(np.intp)
+        self._n_seg = n_seg
+        self._seg_robot = np.repeat(np.arange(len(motions)), n_seg)
+        self.t_starts = np.concatenate([np.zeros(0)] + [m.t_starts for m in motions])
+        # (robot, start time) as one lexicographically ordered key (numpy orders complex numbers
+        # by real, then imaginary part): one searchsorted finds every robot's segment.
+        self._key = _lexicographic(self._seg_robot, self.t_starts)
+        self._profiles = _ProfileTable.merged([m._profiles for m in motions], store)
+        self._has_path = np.concatenate([np.zeros(0, dtype=bool)] + [m._has_path for m in motions])
+        self._path_row = np.concatenate([np.zeros(0, dtype=np.intp)] + [m._path_row for m in motions])
+        self._hold = np.concatenate([np.zeros((0, 3))] + [m._hold for m in motions])
+        self._seg_k = np.concatenate([np.zeros(0)] + [m._seg_k for m in motions])
+        self._s_start = np.concatenate([np.zeros(0)] + [m._s_start for m in motions])
+        self._k_max = np.array([m.k_max for m in motions], dtype=np.float64)
+        self._radius = np.array([m.radius for m in motions], dtype=np.float64)
+        init = [m.plan.decl.initial_pose for m in motions]
+        self._init = np.array([[p.x, p.y, p.heading] for p in init], dtype=np.float64).reshape(-1, 3)
+        tables = {id(m._paths) for m in motions}
+        assert len(tables) <= 1, "a fleet's robots share one path table"
+        self._paths = motions[0]._paths if motions else None
+        # Robots grouped by footprint type (footprint_corners takes one type per call).
+        groups: dict[int, list[int]] = {}
+        for r, m in enumerate(motions):
+            groups.setdefault(id(m.rtype), []).append(r)
+        self._type_of = np.zeros(len(motions), dtype=np.intp)
+        self._types = []
+        for g, members in enumerate(groups.values()):
+            self._type_of[members] = g
+            self._types.append(motions[members[0]].rtype)
+
+    @staticmethod
+    def build(robots: list[RobotPlan], grid: FloatArray, clearance: float = 0.0) -> MotionFleet:
+        """The motions of ``robots`` on ``grid``, sharing one path table, as a fleet."""
+        moving = [[ps.motion.path for ps in rp.segments if ps.motion.path is not None] for rp in robots]
+        table = PathTable([p for paths in moving for p in paths])
+        offsets = np.cumsum([0] + [len(paths) for paths in moving]).tolist()
+        # The tabulations are written where the fleet keeps them, robot after robot.
+        sizes = [int(_counts([ps.motion.profile for ps in rp.segments])[1].sum()) for rp in robots]
+        tab_t, tab_s = np.empty(sum(sizes)), np.empty(sum(sizes))
+        ends = np.cumsum([0, *sizes]).tolist()
+        motions = [
+            RobotMotion(rp, grid, clearance, SharedTables(table, k, tab_t[a:b], tab_s[a:b]))
+            for rp, k, a, b in zip(robots, offsets, ends[:-1], ends[1:], strict=False)
+        ]
+        return MotionFleet(motions, (tab_t, tab_s))
+
+    def _segment(self, robot: npt.NDArray[np.intp], times: FloatArray) -> npt.NDArray[np.intp]:
+        """The global index of the segment each time falls in, -1 before the robot's first."""
+        g = np.searchsorted(self._key, _lexicographic(robot, times), side="right") - 1
+        mine = g >= 0
+        mine[mine] = self._seg_robot[g[mine]] == robot[mine]
+        out: npt.NDArray[np.intp] = np.where(mine, g, -1)
+        return out
+
+    def state(self, robot: npt.NDArray[np.intp], times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """:meth:`RobotMotion.state` of robot ``robot[i]`` at ``times[i]``."""
+        times = np.asarray(times, dtype=np.float64)
+        init = self._init[robot]
+        x, y, h = init[:, 0].copy(), init[:, 1].copy(), init[:, 2].copy()
+        owner = self._segment(robot, times)
+        placed = np.flatnonzero(owner >= 0)
+        seg = owner[placed]
+        moves = self._has_path[seg]
+        hold, held = placed[~moves], seg[~moves]
+        x[hold], y[hold], h[hold] = self._hold[held, 0], self._hold[held, 1], self._hold[held, 2]
+        go, seg = placed[moves], seg[moves]
+        if go.size:
+            assert self._paths is not None
+            s = self._profiles.progress(seg, times[go] - self.t_starts[seg])
+            x[go], y[go], h[go] = self._paths.pose(self._path_row[seg], s)
+        return x, y, h
+
+    def footprints(
+        self, robot: npt.NDArray[np.intp], x: FloatArray, y: FloatArray, h: FloatArray, clearance: float = 0.0
+    ) -> FloatArray:
+        """``footprint_corners`` of robot ``robot[i]``'s type at pose ``i``, shape (n, 4, 2)."""
+        if len(self._types) == 1:
+            return footprint_corners(self._types[0], x, y, h, clearance)
+        out: FloatArray = np.empty((robot.shape[0], 4, 2))
+        kind = self._type_of[robot]
+        for g, rtype in enumerate(self._types):
+            sel = np.flatnonzero(kind == g)
+            if sel.size:
+                out[sel] = footprint_corners(rtype, x[sel], y[sel], h[sel], clearance)
+        return out
+
+    def corners_at(self, robot: npt.NDArray[np.intp], times: FloatArray, clearance: float = 0.0) -> FloatArray:
+        """:meth:`RobotMotion.corners_at` of robot ``robot[i]`` at ``times[i]``."""
+        x, y, h = self.state(robot, times)
+        return self.footprints(robot, x, y, h, clearance)
+
+    def corners_of(self, robot: npt.NDArray[np.intp], samples: npt.NDArray[np.intp]) -> FloatArray:
+        """:meth:`RobotMotion.corners_of` of robot ``robot[i]`` at grid sample ``samples[i]``."""
+        x, y, h = np.empty(robot.shape), np.empty(robot.shape), np.empty(robot.shape)
+        order = np.argsort(robot, kind="stable")
+        ranked = robot[order]
+        cuts = np.flatnonzero(ranked[1:] != ranked[:-1]) + 1
+        for part in np.split(order, cuts) if order.size else []:
+            m = self.motions[int(robot[part[0]])]
+            at = samples[part]
+            x[part], y[part], h[part] = m.x[at], m.y[at], m.heading[at]
+        return self.footprints(robot, x, y, h)
+
+    def _arc(self, owner: npt.NDArray[np.intp], times: FloatArray) -> FloatArray:
+        out = np.zeros(times.shape)
+        placed = np.flatnonzero(owner >= 0)
+        seg = owner[placed]
+        s_local = self._profiles.progress(seg, times[placed] - self.t_starts[seg])
+        out[placed] = self._s_start[seg] + np.where(self._has_path[seg], s_local, 0.0)
+        return out
+
+    def delta_between(self, robot: npt.NDArray[np.intp], ta: FloatArray, tb: FloatArray) -> FloatArray:
+        """:meth:`RobotMotion.delta_between` of robot ``robot[i]`` over ``[ta[i], tb[i]]``."""
+        ta = np.asarray(ta, dtype=np.float64)
+        tb = np.asarray(tb, dtype=np.float64)
+        ga, gb = self._segment(robot, ta), self._segment(robot, tb)
+        ds = self._arc(gb, tb) - self._arc(ga, ta)
+        # RobotMotion._bound: the segment's curvature when both ends are in the same one (before
+        # the first segment counts as the first), else the largest; 0 for a robot without any.
+        off = self._seg_off[robot]
+        same = np.where(ga >= 0, ga - off, -1) == np.where(gb >= 0, gb - off, -1)
+        has = self._n_seg[robot] > 0
+        seg_k = np.zeros(robot.shape)
+        seg_k[has] = self._seg_k[np.maximum(gb[has], off[has])]
+        k = np.where(same, seg_k, self._k_max[robot])
+        out: FloatArray = np.abs(ds) * (1.0 + self._radius[robot] * k)
+        return out
+
+
+def _lexicographic(robot: npt.NDArray[np.intp], times: FloatArray) -> npt.NDArray[np.complex128]:
+    """(robot, time) pairs as complex numbers, which numpy sorts and searches lexicographically
+    (written part by part: ``robot + 1j * times`` would compute the parts, not copy them)."""
+    out = np.empty(robot.shape, dtype=np.complex128)
+    out.real = robot
+    out.imag = times
+    return out
+
+
 class _ProfileTable:
     """Many segments' speed profiles flattened: progress ``s`` of segment ``seg[i]`` at local
     time ``t[i]`` for every ``i`` in one numpy pass, equal bit for bit to ``Profile.at`` (which
@@ -175,9 +357,10 @@ class _ProfileTable:
     (t[j+1] - t[j])``; those operations are repeated here elementwise.
     """
 
-    def __init__(self, profiles: list[Profile]) -> None:
-        # Every profile's tabulation (t and s) in one numpy pass (:func:`tabulate_progress`).
-        self.t, self.s, sizes = tabulate_progress(profiles)
+    def __init__(self, profiles: list[Profile], out: tuple[FloatArray, FloatArray] | None = None) -> None:
+        # Every profile's tabulation (t and s) in one numpy pass (:func:`tabulate_progress`),
+        # written into ``out`` if given (slices of a fleet's table).
+        self.t, self.s, sizes = tabulate_progress(profiles, out)
         self.first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.intp) if profiles else sizes
         self.last = self.first + sizes - 1
         self.duration = np.array([p.duration for p in profiles], dtype=np.float64)
@@ -188,6 +371,32 @@ class _ProfileTable:
         # then corrected exactly), so an infinite rate is harmless.
         with np.errstate(over="ignore"):
             self._per_second = np.divide(steps, self.duration, out=np.zeros_like(steps), where=self.duration > 0.0)
+
+    @staticmethod
+    def merged(tables: list[_ProfileTable], store: tuple[FloatArray, FloatArray] | None = None) -> _ProfileTable:
+        """One table of every segment of ``tables``, in order (offsets shifted; no arithmetic).
+
+        ``store``: the tabulations (t, s) already laid out one table after another, each table's
+        ``t`` and ``s`` views of them.  Without it they are moved in: each table's become views of
+        the merged ones as they are copied (a robot's tabulation is megabytes at 5 ms)."""
+        out = _ProfileTable([])
+        sizes = [tb.t.size for tb in tables]
+        shift = np.cumsum([0, *sizes[:-1]]).astype(np.intp)
+        if store is not None:
+            out.t, out.s = store
+        else:
+            out.t = np.empty(sum(sizes))
+            out.s = np.empty(sum(sizes))
+            for tb, k, size in zip(tables, shift.tolist(), sizes, strict=True):
+                out.t[k : k + size] = tb.t
+                out.s[k : k + size] = tb.s
+                tb.t, tb.s = out.t[k : k + size], out.s[k : k + size]
+        empty = np.zeros(0, dtype=np.intp)
+        out.first = np.concatenate([empty] + [tb.first + k for tb, k in zip(tables, shift, strict=False)])
+        out.last = np.concatenate([empty] + [tb.last + k for tb, k in zip(tables, shift, strict=False)])
+        out.duration = np.concatenate([np.zeros(0)] + [tb.duration for tb in tables])
+        out._per_second = np.concatenate([np.zeros(0)] + [tb._per_second for tb in tables])
+        return out
 
     def progress(self, seg: npt.NDArray[np.intp], t: FloatArray) -> FloatArray:
         """``profiles[seg[i]].at(t[i])[0]`` for every ``i``."""
@@ -222,7 +431,16 @@ class _ProfileTable:
         return out
 
 
-def tabulate_progress(profiles: list[Profile]) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp]]:
+def _counts(profiles: list[Profile]) -> tuple[FloatArray, npt.NDArray[np.intp]]:
+    """Every profile's duration and number of tabulated samples (``Profile._count``)."""
+    duration = np.array([p.duration for p in profiles], dtype=np.float64)
+    count: npt.NDArray[np.intp] = np.maximum(2, np.ceil(duration / PROFILE_STEP - 1e-9) + 1).astype(np.intp)
+    return duration, count
+
+
+def tabulate_progress(
+    profiles: list[Profile], out: tuple[FloatArray, FloatArray] | None = None
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp]]:
     """``[p.tabulation()[:2] for p in profiles]`` concatenated (times, progress) and the number
     of samples of each, equal bit for bit, without a Python call per profile.
 
@@ -231,23 +449,24 @@ def tabulate_progress(profiles: list[Profile]) -> tuple[FloatArray, FloatArray, 
     Here the same operations run elementwise over all of them: the knots of ``_knots`` piece by
     piece across every profile (``d ** 3`` in Python, as there), the grid of ``_grid``, the cubic
     of ``evaluate_pieces`` and the clean-up of ``Profile._stretch`` (clamp at 0, running maximum,
-    clamp at the length, the last sample the length exactly).
+    clamp at the length, the last sample the length exactly).  ``out``: where to write the
+    times and progress (arrays of the total size), else new arrays.
     """
     n_prof = len(profiles)
     if n_prof == 0:
-        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.intp)
+        t0, s0 = (np.zeros(0), np.zeros(0)) if out is None else out
+        return t0, s0, np.zeros(0, dtype=np.intp)
     n_pieces, tk, sk, vk, ak, jk = _knot_table(profiles)
     width = tk.shape[1]
     # Profile._count and _grid: np.linspace(0, duration, count) as linspace computes it.
-    duration = np.array([p.duration for p in profiles], dtype=np.float64)
-    count = np.maximum(2, np.ceil(duration / PROFILE_STEP - 1e-9) + 1).astype(np.intp)
+    duration, count = _counts(profiles)
     step = duration / (count - 1)
     owner = np.repeat(np.arange(n_prof), count)
     start = np.cumsum(count) - count
     k = (np.arange(owner.size) - start[owner]).astype(np.float64)
     st = step[owner]
     zero = st == 0.0
-    t = k * st
+    t = np.multiply(k, st, out=None if out is None else out[0])
     if zero.any():
         t[zero] = k[zero] / (count[owner[zero]] - 1) * duration[owner[zero]]
     t += 0.0
@@ -277,7 +496,7 @@ def tabulate_progress(profiles: list[Profile]) -> tuple[FloatArray, FloatArray, 
         seg = slice(int(start[p]), int(last[p]) + 1)
         s[seg] = np.maximum.accumulate(s[seg])
     length = np.array([p.length for p in profiles], dtype=np.float64)
-    s = np.minimum(s, length[owner])
+    s = np.minimum(s, length[owner], out=None if out is None else out[1])
     s[last] = length
     return t, s, count
 

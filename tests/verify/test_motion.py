@@ -11,7 +11,7 @@ from ccr.ir import FloatArray, Profile, Scene
 from ccr.ir.robot_types import EV3, HUMAN
 from ccr.schedule import evaluate_robot
 from ccr.verify.footprint import footprint_corners, footprint_extent, rect_separation, rect_signed_distance
-from ccr.verify.motion import RobotMotion, plan_grid, tabulate_progress
+from ccr.verify.motion import MotionFleet, RobotMotion, plan_grid, tabulate_progress
 from tests.verify.plan_builder import make_plan, robot
 
 moves = st.one_of(
@@ -142,3 +142,41 @@ def test_tabulating_many_profiles_at_once_equals_each_tabulation(profs: list[Pro
     assert count.tolist() == [tt.size for tt, *_ in tables]
     assert np.array_equal(_bits(t), _bits(np.concatenate([np.zeros(0)] + [tt for tt, *_ in tables])))
     assert np.array_equal(_bits(s), _bits(np.concatenate([np.zeros(0)] + [ss for _, ss, *_ in tables])))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(st.tuples(st.lists(moves, max_size=4), st.booleans()), min_size=1, max_size=4),
+    st.sampled_from([0.0, 0.05]),
+    st.data(),
+)
+def test_a_fleet_evaluates_every_robot_as_its_own_motion_does(robots_spec, clearance, data) -> None:  # type: ignore[no-untyped-def]
+    # Robots of both footprint types, some without any instruction, through one shared path
+    # table; the times include segment boundaries, instants just before them and outside the show.
+    specs = [
+        robot(f"R{i}", (0.5 + i, 1.0, 15.0 * i), mv, rtype=HUMAN if human else EV3)
+        for i, (mv, human) in enumerate(robots_spec)
+    ]
+    plan = make_plan(specs, Scene(6.0, 4.0))
+    grid = plan_grid(plan)
+    fleet = MotionFleet.build(list(plan.robots), grid, clearance)
+    alone = [RobotMotion(rp, grid, clearance) for rp in plan.robots]
+    n = len(alone)
+    edges = [t for rp in plan.robots for ps in rp.segments for t in (ps.t_start, np.nextafter(ps.t_start, -1.0))]
+    pool = [*edges, -1.0, 0.0, plan.duration, plan.duration + 1.0]
+    times = np.array(
+        data.draw(st.lists(st.one_of(st.sampled_from(pool), st.floats(-1.0, plan.duration + 1.0)), max_size=30))
+    )
+    later = times + np.array(data.draw(st.lists(st.floats(0.0, 2.0), min_size=times.size, max_size=times.size)))
+    who = np.array(data.draw(st.lists(st.integers(0, n - 1), min_size=times.size, max_size=times.size)), dtype=np.intp)
+    samples = np.array(
+        data.draw(st.lists(st.integers(0, grid.size - 1), min_size=times.size, max_size=times.size)), dtype=np.intp
+    )
+    got_c = fleet.corners_at(who, times, clearance)
+    got_d = fleet.delta_between(who, times, later)
+    got_g = fleet.corners_of(who, samples)
+    for i in range(times.size):
+        m, t = alone[int(who[i])], times[i : i + 1]
+        assert np.array_equal(_bits(got_c[i]), _bits(m.corners_at(t, clearance)[0]))
+        assert _bits(got_d[i : i + 1])[0] == _bits(m.delta_between(t, later[i : i + 1]))[0]
+        assert np.array_equal(_bits(got_g[i]), _bits(m.corners_of(samples[i : i + 1])[0]))
