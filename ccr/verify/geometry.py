@@ -43,7 +43,7 @@ import numpy.typing as npt
 
 from ccr.diagnostics import Diagnostic, SrcLoc, error, warning
 from ccr.ir import ForbiddenArea
-from ccr.schedule import Plan, RobotPlan
+from ccr.schedule import Plan
 from ccr.verify.episodes import Episode, Query, Search, search_episodes
 from ccr.verify.footprint import FloatArray, footprint_extent, rect_signed_distance
 from ccr.verify.motion import MotionFleet, RobotMotion, plan_grid
@@ -118,9 +118,10 @@ def _runs(blocks: Sequence[int]) -> list[tuple[int, int]]:
 # --- Diagnostics --------------------------------------------------------------------------
 
 
-def _activity(rp: RobotPlan, t: float) -> tuple[str, SrcLoc | None]:
-    """What ``rp`` is doing at ``t``: ``"moveTo at show.py:31"`` and the location."""
-    ps = rp.segment_at(t)
+def _activity(m: RobotMotion, t: float) -> tuple[str, SrcLoc | None]:
+    """What robot ``m`` is doing at ``t``: ``"moveTo at show.py:31"`` and the location."""
+    rp = m.plan
+    ps = m.segment_at(t)
     if ps is None:
         finished = [p for p in rp.segments if p.t_end <= t]
         if not finished:
@@ -144,8 +145,8 @@ def _area_corners(area: ForbiddenArea) -> FloatArray:
 
 
 def _pair_diagnostic(a: RobotMotion, b: RobotMotion, ep: Episode, clearance: float) -> Diagnostic:
-    act_a, src_a = _activity(a.plan, ep.t_start)
-    act_b, src_b = _activity(b.plan, ep.t_start)
+    act_a, src_a = _activity(a, ep.t_start)
+    act_b, src_b = _activity(b, ep.t_start)
     window = f"from {ep.t_start:.2f} s to {ep.t_end:.2f} s"
     who = f"({a.name}: {act_a}, {b.name}: {act_b})"
     if ep.extreme < 0.0:
@@ -160,7 +161,7 @@ def _pair_diagnostic(a: RobotMotion, b: RobotMotion, ep: Episode, clearance: flo
 
 
 def _area_diagnostic(m: RobotMotion, area: ForbiddenArea, ep: Episode, clearance: float) -> Diagnostic:
-    act, src = _activity(m.plan, ep.t_start)
+    act, src = _activity(m, ep.t_start)
     window = f"from {ep.t_start:.2f} s to {ep.t_end:.2f} s"
     if ep.extreme < 0.0:
         msg = f'{m.name} is inside "{area.name}" {window} ({act}); up to {_cm(-ep.extreme)} deep'
@@ -174,7 +175,7 @@ def _area_diagnostic(m: RobotMotion, area: ForbiddenArea, ep: Episode, clearance
 
 
 def _edge_diagnostic(m: RobotMotion, ep: Episode, clearance: float) -> Diagnostic:
-    act, src = _activity(m.plan, ep.t_start)
+    act, src = _activity(m, ep.t_start)
     window = f"from {ep.t_start:.2f} s to {ep.t_end:.2f} s"
     margin = f" (with {_cm(clearance)} clearance)" if clearance > 0.0 else ""
     msg = f"{m.name} is outside the stage{margin} {window} ({act}); up to {_cm(-ep.extreme)} beyond the edge"

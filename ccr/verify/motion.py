@@ -11,6 +11,7 @@ metre.  Any jump between consecutive segments' poses is added to ``S``
 
 from __future__ import annotations
 
+import bisect
 import functools
 import math
 from typing import NamedTuple
@@ -20,7 +21,7 @@ import numpy.typing as npt
 
 from ccr.defaults import PROFILE_STEP
 from ccr.ir import PathTable, Pose, Profile, heading_difference
-from ccr.schedule import Plan, RobotPlan, sample_times
+from ccr.schedule import Plan, PlannedSegment, RobotPlan, sample_times
 from ccr.verify.footprint import FloatArray, footprint_corners, footprint_extent, footprint_radius
 
 __all__ = ["MotionFleet", "RobotMotion", "SharedTables", "plan_grid"]
@@ -130,6 +131,32 @@ class RobotMotion:
         self._path_row[moving] = rows
         # Path.end_pose of every path (elementwise, so the same from a shared table).
         return self._paths.pose(rows, self._paths.length[rows].copy())
+
+    @functools.cached_property
+    def _reach(self) -> tuple[FloatArray, FloatArray, bool]:
+        """Segment end times, their running maximum, and whether the start times are sorted."""
+        ends = np.array([ps.t_end for ps in self.plan.segments], dtype=np.float64)
+        reach = np.maximum.accumulate(ends) if ends.size else ends
+        return ends, reach, bool(np.all(np.diff(self.t_starts) >= 0.0))
+
+    def segment_at(self, t: float) -> PlannedSegment | None:
+        """``RobotPlan.segment_at(t)`` (the last segment with ``t_start <= t <= t_end`` before the
+        first starting after ``t``), found by bisection instead of a scan from the first."""
+        ends, reach, ordered = self._reach
+        if not ordered:
+            return self.plan.segment_at(t)
+        i = bisect.bisect_right(self._starts, t) - 1
+        # Walking back from the last segment started by t, while some earlier one may still
+        # run until t (the running maximum of the end times says when none can).
+        while i >= 0 and reach[i] >= t:
+            if t <= ends[i]:
+                return self.plan.segments[i]
+            i -= 1
+        return None
+
+    @functools.cached_property
+    def _starts(self) -> list[float]:
+        return [float(v) for v in self.t_starts]
 
     @functools.cached_property
     def corners(self) -> FloatArray:

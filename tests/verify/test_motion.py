@@ -180,3 +180,5 @@ def test_a_fleet_evaluates_every_robot_as_its_own_motion_does(robots_spec, clear
         assert np.array_equal(_bits(got_c[i]), _bits(m.corners_at(t, clearance)[0]))
         assert _bits(got_d[i : i + 1])[0] == _bits(m.delta_between(t, later[i : i + 1]))[0]
         assert np.array_equal(_bits(got_g[i]), _bits(m.corners_of(samples[i : i + 1])[0]))
+        # The bisecting segment look-up that diagnostics name the activity with.
+        assert m.segment_at(float(times[i])) is m.plan.segment_at(float(times[i]))
