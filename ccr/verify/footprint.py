@@ -42,6 +42,24 @@ def _axes(heading: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, Floa
     return s, c, c, -s
 
 
+_Frame = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, float, float]
+
+
+def _frame(rtype: RobotType, x: FloatArray, y: FloatArray, heading: FloatArray, clearance: float) -> _Frame:
+    """What :func:`footprint_corners` and :func:`footprint_extent` both start from: the
+    footprint centres (cx, cy), unit forward (fx, fy) and right (rx, ry) vectors, and the
+    inflated half length and half width, computed once with the same operations for both."""
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    y = np.atleast_1d(np.asarray(y, dtype=np.float64))
+    fx, fy, rx, ry = _axes(np.atleast_1d(heading))
+    fp = rtype.footprint
+    half_l = fp.length / 2.0 + clearance
+    half_w = fp.width / 2.0 + clearance
+    cx = x + fp.offset * fx
+    cy = y + fp.offset * fy
+    return cx, cy, fx, fy, rx, ry, half_l, half_w
+
+
 def footprint_corners(
     rtype: RobotType,
     x: FloatArray,
@@ -54,14 +72,7 @@ def footprint_corners(
     The order is front-left, back-left, back-right, front-right (as seen by the robot).
     ``clearance`` inflates the rectangle by that many metres on all four sides.
     """
-    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
-    y = np.atleast_1d(np.asarray(y, dtype=np.float64))
-    fx, fy, rx, ry = _axes(np.atleast_1d(heading))
-    fp = rtype.footprint
-    half_l = fp.length / 2.0 + clearance
-    half_w = fp.width / 2.0 + clearance
-    cx = x + fp.offset * fx
-    cy = y + fp.offset * fy
+    cx, cy, fx, fy, rx, ry, half_l, half_w = _frame(rtype, x, y, heading, clearance)
     along = _ALONG[None, :] * half_l
     across = _ACROSS[None, :] * half_w
     out: FloatArray = np.empty((cx.shape[0], 4, 2))
@@ -91,14 +102,7 @@ def footprint_extent(
     rounding is monotone in each addend, so the smallest is the corner taking ``-|half_l fx|``
     and ``-|half_w rx|`` (likewise for y and for the largest), computed here directly.
     """
-    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
-    y = np.atleast_1d(np.asarray(y, dtype=np.float64))
-    fx, fy, rx, ry = _axes(np.atleast_1d(heading))
-    fp = rtype.footprint
-    half_l = fp.length / 2.0 + clearance
-    half_w = fp.width / 2.0 + clearance
-    cx = x + fp.offset * fx
-    cy = y + fp.offset * fy
+    cx, cy, fx, fy, rx, ry, half_l, half_w = _frame(rtype, x, y, heading, clearance)
     out: FloatArray = np.empty((cx.shape[0], 4))
     for axis, (centre, f, r) in enumerate(((cx, fx, rx), (cy, fy, ry))):
         reach_l = np.abs(half_l * f)
