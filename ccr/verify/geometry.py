@@ -30,6 +30,7 @@ exactly when one of its corners does, so the margin ``min over corners and edges
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import threading
 from collections import defaultdict
@@ -313,13 +314,15 @@ class _Gather:
     """Arguments to evaluate for many robots, concatenated into one fleet-wide call and split back."""
 
     def __init__(self) -> None:
-        self.robots: list[npt.NDArray[np.intp]] = []
+        self.robots: list[int] = []
+        self.sizes: list[int] = []
         self.parts: list[tuple[npt.NDArray[Any], ...]] = []
         self.results: list[FloatArray] = []
 
     def add(self, robot: int, *arrays: npt.NDArray[Any]) -> int:
         """Ask for ``robot`` at ``arrays`` (equally long); the handle finds the answer in :meth:`get`."""
-        self.robots.append(np.full(arrays[0].shape[0], robot, dtype=np.intp))
+        self.robots.append(robot)
+        self.sizes.append(arrays[0].shape[0])
         self.parts.append(arrays)
         return len(self.parts) - 1
 
@@ -329,16 +332,24 @@ class _Gather:
         if not self.parts:
             return
         columns = [np.concatenate(column) for column in zip(*self.parts, strict=True)]
-        self.results = _split(evaluate(np.concatenate(self.robots), *columns), [p[0] for p in self.parts])
+        robots = np.repeat(np.array(self.robots, dtype=np.intp), self.sizes)
+        self.results = _cut(evaluate(robots, *columns), self.sizes)
 
     def get(self, handle: int) -> FloatArray:
         """The answer to one :meth:`add`."""
         return self.results[handle]
 
 
+def _cut(values: FloatArray, sizes: list[int]) -> list[FloatArray]:
+    """``values`` cut into consecutive pieces of ``sizes`` (views, as ``np.split`` gives them,
+    without its per-piece overhead)."""
+    ends = list(itertools.accumulate(sizes))
+    return [values[a:b] for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+
+
 def _split(values: FloatArray, parts: Sequence[FloatArray]) -> list[FloatArray]:
     """``values`` cut into pieces as long as ``parts``."""
-    return np.split(values, np.cumsum([p.shape[0] for p in parts])[:-1])
+    return _cut(values, [p.shape[0] for p in parts])
 
 
 def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
