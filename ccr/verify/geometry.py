@@ -18,8 +18,8 @@ Method (see ``docs/verification.md``, section "Geometry"):
    ``(f(ta) + f(tb) - delta) / 2`` (both robots' bounds added); intervals where that lower
    bound is under the clearance are bisected with ``state_at`` until a contact is found or the
    bound proves the interval clear (down to ``episodes.LENGTH_TOLERANCE``).  The searches of a
-   unit of work run in lockstep (:func:`_solve`): each round evaluates every robot once for all
-   of them.  Units run in ``jobs`` processes.
+   unit of work run in lockstep (:func:`_solve`): each round evaluates all robots for all of
+   them in one call (:class:`~ccr.verify.motion.MotionFleet`).  Units run in ``jobs`` processes.
 4. **Episodes** (:mod:`ccr.verify.episodes`, shared with timing verification).  Maximal runs of
    contact become one diagnostic each; both ends are refined by repeated 16-section on
    ``state_at`` to a few microseconds.
@@ -396,7 +396,7 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
 
 
 def _answer_round(ctx: _Context, problems: Sequence[_Problem], queries: dict[int, Query]) -> dict[int, FloatArray]:
-    """Answer one query of each running search, with one evaluation per robot and kind.
+    """Answer one query of each running search, with one fleet-wide evaluation per kind.
 
     Each answer is computed elementwise exactly as a search on its own computes it
     (``rect_signed_distance`` of both robots' corners, the sum of their motion bounds, ...), so
