@@ -266,6 +266,11 @@ class MotionFleet:
             self._type_of[members] = g
             self._types.append(motions[members[0]].rtype)
 
+    def __reduce__(self) -> tuple[type[MotionFleet], tuple[list[RobotMotion]]]:
+        # Pickled (for spawned workers) as its motions: their tabulations are views of the
+        # fleet's, which pickle would write twice; unpickling moves them into one again.
+        return MotionFleet, (self.motions,)
+
     @staticmethod
     def build(robots: list[RobotPlan], grid: FloatArray, clearance: float = 0.0) -> MotionFleet:
         """The motions of ``robots`` on ``grid``, sharing one path table, as a fleet."""

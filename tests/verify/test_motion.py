@@ -3,6 +3,8 @@ to the last bit (diagnostics report windows and distances from these values)."""
 
 from __future__ import annotations
 
+import pickle
+
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -175,6 +177,9 @@ def test_a_fleet_evaluates_every_robot_as_its_own_motion_does(robots_spec, clear
     got_c = fleet.corners_at(who, times, clearance)
     got_d = fleet.delta_between(who, times, later)
     got_g = fleet.corners_of(who, samples)
+    # A fleet sent to a spawned worker evaluates the same.
+    copy = pickle.loads(pickle.dumps(fleet))
+    assert np.array_equal(_bits(copy.delta_between(who, times, later)), _bits(got_d))
     for i in range(times.size):
         m, t = alone[int(who[i])], times[i : i + 1]
         assert np.array_equal(_bits(got_c[i]), _bits(m.corners_at(t, clearance)[0]))
