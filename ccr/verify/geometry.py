@@ -18,8 +18,8 @@ Method (see ``docs/verification.md``, section "Geometry"):
    ``(f(ta) + f(tb) - delta) / 2`` (both robots' bounds added); intervals where that lower
    bound is under the clearance are bisected with ``state_at`` until a contact is found or the
    bound proves the interval clear (down to ``episodes.LENGTH_TOLERANCE``).  The searches of a
-   unit of work run in lockstep (:func:`_solve`): each round evaluates every robot once for all
-   of them.  Units run in ``jobs`` processes.
+   unit of work run in lockstep (:func:`_solve`): each round evaluates all robots for all of
+   them in one call (:class:`~ccr.verify.motion.MotionFleet`).  Units run in ``jobs`` processes.
 4. **Episodes** (:mod:`ccr.verify.episodes`, shared with timing verification).  Maximal runs of
    contact become one diagnostic each; both ends are refined by repeated 16-section on
    ``state_at`` to a few microseconds.
@@ -30,6 +30,7 @@ exactly when one of its corners does, so the margin ``min over corners and edges
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 import threading
 from collections import defaultdict
@@ -43,10 +44,10 @@ import numpy.typing as npt
 
 from ccr.diagnostics import Diagnostic, SrcLoc, error, warning
 from ccr.ir import ForbiddenArea
-from ccr.schedule import Plan, RobotPlan
+from ccr.schedule import Plan
 from ccr.verify.episodes import Episode, Query, Search, search_episodes
 from ccr.verify.footprint import FloatArray, footprint_extent, rect_signed_distance
-from ccr.verify.motion import RobotMotion, plan_grid
+from ccr.verify.motion import MotionFleet, RobotMotion, plan_grid
 
 __all__ = ["BLOCK_SAMPLES", "SLICE_BLOCKS", "check_geometry"]
 
@@ -118,9 +119,10 @@ def _runs(blocks: Sequence[int]) -> list[tuple[int, int]]:
 # --- Diagnostics --------------------------------------------------------------------------
 
 
-def _activity(rp: RobotPlan, t: float) -> tuple[str, SrcLoc | None]:
-    """What ``rp`` is doing at ``t``: ``"moveTo at show.py:31"`` and the location."""
-    ps = rp.segment_at(t)
+def _activity(m: RobotMotion, t: float) -> tuple[str, SrcLoc | None]:
+    """What robot ``m`` is doing at ``t``: ``"moveTo at show.py:31"`` and the location."""
+    rp = m.plan
+    ps = m.segment_at(t)
     if ps is None:
         finished = [p for p in rp.segments if p.t_end <= t]
         if not finished:
@@ -144,8 +146,8 @@ def _area_corners(area: ForbiddenArea) -> FloatArray:
 
 
 def _pair_diagnostic(a: RobotMotion, b: RobotMotion, ep: Episode, clearance: float) -> Diagnostic:
-    act_a, src_a = _activity(a.plan, ep.t_start)
-    act_b, src_b = _activity(b.plan, ep.t_start)
+    act_a, src_a = _activity(a, ep.t_start)
+    act_b, src_b = _activity(b, ep.t_start)
     window = f"from {ep.t_start:.2f} s to {ep.t_end:.2f} s"
     who = f"({a.name}: {act_a}, {b.name}: {act_b})"
     if ep.extreme < 0.0:
@@ -160,7 +162,7 @@ def _pair_diagnostic(a: RobotMotion, b: RobotMotion, ep: Episode, clearance: flo
 
 
 def _area_diagnostic(m: RobotMotion, area: ForbiddenArea, ep: Episode, clearance: float) -> Diagnostic:
-    act, src = _activity(m.plan, ep.t_start)
+    act, src = _activity(m, ep.t_start)
     window = f"from {ep.t_start:.2f} s to {ep.t_end:.2f} s"
     if ep.extreme < 0.0:
         msg = f'{m.name} is inside "{area.name}" {window} ({act}); up to {_cm(-ep.extreme)} deep'
@@ -174,7 +176,7 @@ def _area_diagnostic(m: RobotMotion, area: ForbiddenArea, ep: Episode, clearance
 
 
 def _edge_diagnostic(m: RobotMotion, ep: Episode, clearance: float) -> Diagnostic:
-    act, src = _activity(m.plan, ep.t_start)
+    act, src = _activity(m, ep.t_start)
     window = f"from {ep.t_start:.2f} s to {ep.t_end:.2f} s"
     margin = f" (with {_cm(clearance)} clearance)" if clearance > 0.0 else ""
     msg = f"{m.name} is outside the stage{margin} {window} ({act}); up to {_cm(-ep.extreme)} beyond the edge"
@@ -301,6 +303,7 @@ class _Context:
     """What every search reads: the robots' motions, the areas' corners, the stage and clearance."""
 
     motions: list[RobotMotion]
+    fleet: MotionFleet
     area_corners: list[FloatArray]
     width: float
     depth: float
@@ -308,32 +311,45 @@ class _Context:
 
 
 class _Gather:
-    """Arguments to evaluate per robot, concatenated into one call per robot and split back."""
+    """Arguments to evaluate for many robots, concatenated into one fleet-wide call and split back."""
 
     def __init__(self) -> None:
-        self.parts: dict[int, list[tuple[npt.NDArray[Any], ...]]] = defaultdict(list)
-        self.results: dict[int, list[FloatArray]] = {}
+        self.robots: list[int] = []
+        self.sizes: list[int] = []
+        self.parts: list[tuple[npt.NDArray[Any], ...]] = []
+        self.results: list[FloatArray] = []
 
-    def add(self, robot: int, *arrays: npt.NDArray[Any]) -> tuple[int, int]:
+    def add(self, robot: int, *arrays: npt.NDArray[Any]) -> int:
         """Ask for ``robot`` at ``arrays`` (equally long); the handle finds the answer in :meth:`get`."""
-        self.parts[robot].append(arrays)
-        return robot, len(self.parts[robot]) - 1
+        self.robots.append(robot)
+        self.sizes.append(arrays[0].shape[0])
+        self.parts.append(arrays)
+        return len(self.parts) - 1
 
     def run(self, evaluate: Callable[..., FloatArray]) -> None:
-        """Evaluate every robot's concatenated arguments with ``evaluate(robot, *arrays)``."""
-        for robot, parts in self.parts.items():
-            columns = [np.concatenate(column) for column in zip(*parts, strict=True)]
-            cuts = np.cumsum([p[0].shape[0] for p in parts])[:-1]
-            self.results[robot] = np.split(evaluate(robot, *columns), cuts)
+        """Evaluate every ask at once with ``evaluate(robots, *arrays)`` (elementwise: each answer
+        is the one a call for its robot alone gives)."""
+        if not self.parts:
+            return
+        columns = [np.concatenate(column) for column in zip(*self.parts, strict=True)]
+        robots = np.repeat(np.array(self.robots, dtype=np.intp), self.sizes)
+        self.results = _cut(evaluate(robots, *columns), self.sizes)
 
-    def get(self, handle: tuple[int, int]) -> FloatArray:
+    def get(self, handle: int) -> FloatArray:
         """The answer to one :meth:`add`."""
-        return self.results[handle[0]][handle[1]]
+        return self.results[handle]
+
+
+def _cut(values: FloatArray, sizes: list[int]) -> list[FloatArray]:
+    """``values`` cut into consecutive pieces of ``sizes`` (views, as ``np.split`` gives them,
+    without its per-piece overhead)."""
+    ends = list(itertools.accumulate(sizes))
+    return [values[a:b] for a, b in zip([0, *ends[:-1]], ends, strict=True)]
 
 
 def _split(values: FloatArray, parts: Sequence[FloatArray]) -> list[FloatArray]:
     """``values`` cut into pieces as long as ``parts``."""
-    return np.split(values, np.cumsum([p.shape[0] for p in parts])[:-1])
+    return _cut(values, [p.shape[0] for p in parts])
 
 
 def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
@@ -342,7 +358,7 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
     # The corners of every candidate range, one footprint evaluation per robot (elementwise,
     # so the same values as the whole grid's corners sliced).
     corners = _Gather()
-    asks: list[tuple[int, tuple[int, int], tuple[int, int] | None]] = []
+    asks: list[tuple[int, int, int | None]] = []
     for i, pb in enumerate(problems):
         m = ctx.motions[pb.robot]
         sl = slice(pb.s0, pb.s1 + 1)
@@ -366,8 +382,7 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
             delta = m.delta[pb.s0 : pb.s1]
         out.append((m.grid[sl], np.zeros(0), delta))
     if asks:
-        motions = ctx.motions
-        corners.run(lambda r, k: motions[r].corners_of(k))
+        corners.run(ctx.fleet.corners_of)
         ca = [corners.get(a) for _, a, _ in asks]
         cb = [
             corners.get(b) if b is not None else np.broadcast_to(ctx.area_corners[problems[i].other], c.shape)
@@ -381,14 +396,14 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
 
 
 def _answer_round(ctx: _Context, problems: Sequence[_Problem], queries: dict[int, Query]) -> dict[int, FloatArray]:
-    """Answer one query of each running search, with one evaluation per robot and kind.
+    """Answer one query of each running search, with one fleet-wide evaluation per kind.
 
     Each answer is computed elementwise exactly as a search on its own computes it
     (``rect_signed_distance`` of both robots' corners, the sum of their motion bounds, ...), so
     batching changes no result beyond the last bits of the path evaluation of clothoids.
     """
     plain, inflated, bounds = _Gather(), _Gather(), _Gather()
-    asks: dict[int, list[tuple[int, int]]] = {}
+    asks: dict[int, list[int]] = {}
     for i, (ta, tb) in queries.items():
         pb = problems[i]
         robots = (pb.robot, pb.other) if pb.kind == "pair" else (pb.robot,)
@@ -398,10 +413,10 @@ def _answer_round(ctx: _Context, problems: Sequence[_Problem], queries: dict[int
             asks[i] = [inflated.add(pb.robot, ta)]
         else:
             asks[i] = [plain.add(r, ta) for r in robots]
-    motions = ctx.motions
-    plain.run(lambda r, t: motions[r].corners_at(t))
-    inflated.run(lambda r, t: motions[r].corners_at(t, ctx.clearance))
-    bounds.run(lambda r, ta, tb: motions[r].delta_between(ta, tb))
+    fleet = ctx.fleet
+    plain.run(fleet.corners_at)
+    inflated.run(lambda r, t: fleet.corners_at(r, t, ctx.clearance))
+    bounds.run(fleet.delta_between)
     answers: dict[int, FloatArray] = {}
     near: list[tuple[int, FloatArray, FloatArray]] = []
     edges: list[tuple[int, FloatArray]] = []
@@ -531,11 +546,13 @@ def check_geometry(plan: Plan, clearance: float = 0.0, jobs: int = 1) -> list[Di
     if jobs < 1:
         raise ValueError("jobs must be >= 1")
     grid = plan_grid(plan)
-    motions = [RobotMotion(rp, grid, clearance) for rp in plan.robots]
+    # One fleet, so that a round of searches evaluates every robot together.
+    fleet = MotionFleet.build(list(plan.robots), grid, clearance)
+    motions = fleet.motions
     areas = plan.scene.forbidden_areas
     pair_blocks, area_blocks = _broad_phase(motions, areas, clearance)
     problems = _problems(motions, pair_blocks, area_blocks)
-    ctx = _Context(motions, [_area_corners(a) for a in areas], plan.scene.width, plan.scene.depth, clearance)
+    ctx = _Context(motions, fleet, [_area_corners(a) for a in areas], plan.scene.width, plan.scene.depth, clearance)
     solved = _solve_units(ctx, _units(problems), jobs)
     diags: list[Diagnostic] = []
     for pb, episodes in zip(problems, solved, strict=True):
