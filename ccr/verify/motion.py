@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from ccr.defaults import PROFILE_STEP
 from ccr.ir import PathTable, Pose, Profile, heading_difference
+from ccr.ir.motion import ProfileTables
 from ccr.schedule import Plan, PlannedSegment, RobotPlan, sample_times
 from ccr.verify.footprint import FloatArray, footprint_corners, footprint_extent, footprint_radius
 
@@ -476,96 +477,13 @@ def tabulate_progress(
     """``[p.tabulation()[:2] for p in profiles]`` concatenated (times, progress) and the number
     of samples of each, equal bit for bit, without a Python call per profile.
 
-    A robot's show has hundreds of profiles tabulated at 5 ms, so one tabulation after another
-    (each ``evaluate_pieces`` computing its knots in Python) was most of building its motion.
-    Here the same operations run elementwise over all of them: the knots of ``_knots`` piece by
-    piece across every profile (``d ** 3`` in Python, as there), the grid of ``_grid``, the cubic
-    of ``evaluate_pieces`` and the clean-up of ``Profile._stretch`` (clamp at 0, running maximum,
-    clamp at the length, the last sample the length exactly).  ``out``: where to write the
-    times and progress (arrays of the total size), else new arrays.
+    The arithmetic is :class:`ccr.ir.motion.ProfileTables`' (one implementation for the schedule,
+    the limits check and the geometry); ``out``: where to write the times and progress (arrays
+    of the total size: a fleet's table, :meth:`MotionFleet.build`), else new arrays.
     """
-    n_prof = len(profiles)
-    if n_prof == 0:
-        t0, s0 = (np.zeros(0), np.zeros(0)) if out is None else out
-        return t0, s0, np.zeros(0, dtype=np.intp)
-    n_pieces, tk, sk, vk, ak, jk = _knot_table(profiles)
-    width = tk.shape[1]
-    # Profile._count and _grid: np.linspace(0, duration, count) as linspace computes it.
-    duration, count = _counts(profiles)
-    step = duration / (count - 1)
-    owner = np.repeat(np.arange(n_prof), count)
-    start = np.cumsum(count) - count
-    k = (np.arange(owner.size) - start[owner]).astype(np.float64)
-    st = step[owner]
-    zero = st == 0.0
-    t = np.multiply(k, st, out=None if out is None else out[0])
-    if zero.any():
-        t[zero] = k[zero] / (count[owner[zero]] - 1) * duration[owner[zero]]
-    t += 0.0
-    last = start + count - 1
-    t[last] = duration
-    # evaluate_pieces: the piece a time falls in (searchsorted on the knots, clipped to the
-    # pieces there are), then the cubic with the same operations in the same order.
-    idx = np.zeros(owner.size, dtype=np.intp)
-    for i in range(1, width - 1):
-        # Knot i counts for the profiles with more than i pieces (the last knot never does).
-        knot = np.where(n_pieces > i, tk[:, i], np.inf)
-        idx += np.repeat(knot, count) <= t
-    at = owner * width + idx
-    u = t - tk.ravel()[at]
-    jt = jk.ravel()[at]
-    # ``u ** 3`` (a libm ``pow`` per sample, the dearest operation here) only under a jerk: u is
-    # finite and >= 0, so with jt = +-0 the term is +-0 whatever the cube, as jt * 0.0 gives it.
-    cube = np.zeros(u.shape)
-    jerky = np.flatnonzero(jt != 0.0)
-    cube[jerky] = u[jerky] ** 3
-    s = sk.ravel()[at] + vk.ravel()[at] * u + ak.ravel()[at] * u * u / 2.0 + jt * cube / 6.0
-    # Profile._stretch's clean-up: a running maximum within each profile (only profiles whose
-    # progress ever decreases need one), then the clamp to the length.
-    s = np.maximum(s, 0.0)
-    falls = np.flatnonzero(s[1:] < s[:-1]) + 1
-    for p in np.unique(owner[falls[owner[falls] == owner[falls - 1]]]).tolist():
-        seg = slice(int(start[p]), int(last[p]) + 1)
-        s[seg] = np.maximum.accumulate(s[seg])
-    length = np.array([p.length for p in profiles], dtype=np.float64)
-    s = np.minimum(s, length[owner], out=None if out is None else out[1])
-    s[last] = length
-    return t, s, count
-
-
-def _knot_table(
-    profiles: list[Profile],
-) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """The piece counts and ``_knots`` of every profile, one row each (padded with zeros)."""
-    n_prof = len(profiles)
-    n_pieces = np.array([len(p.pieces) for p in profiles], dtype=np.intp)
-    width = int(n_pieces.max()) + 1
-    flat = [piece for p in profiles for piece in p.pieces]
-    piece_d = np.zeros((n_prof, width))
-    piece_a = np.zeros((n_prof, width))
-    piece_j = np.zeros((n_prof, width))
-    piece_d3 = np.zeros((n_prof, width))
-    rows = np.repeat(np.arange(n_prof), n_pieces)
-    cols = np.arange(rows.size) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces)
-    if flat:
-        piece_d[rows, cols] = [d for d, _, _ in flat]
-        piece_a[rows, cols] = [a for _, a, _ in flat]
-        piece_j[rows, cols] = [j for _, _, j in flat]
-        piece_d3[rows, cols] = [d**3 for d, _, _ in flat]  # Python's power, as _knots takes it
-    # _knots, one piece index at a time over every profile that has that piece.
-    tk = np.zeros((n_prof, width))
-    sk = np.zeros((n_prof, width))
-    vk = np.zeros((n_prof, width))
-    ak = np.zeros((n_prof, width))
-    jk = np.zeros((n_prof, width))
-    vk[:, 0] = [p.v0 for p in profiles]
-    for i in range(width - 1):
-        on = np.flatnonzero(n_pieces > i)
-        d, a0, j, d3 = piece_d[on, i], piece_a[on, i], piece_j[on, i], piece_d3[on, i]
-        ak[on, i] = a0
-        jk[on, i] = j
-        tk[on, i + 1] = tk[on, i] + d
-        sk[on, i + 1] = sk[on, i] + vk[on, i] * d + a0 * d * d / 2.0 + j * d3 / 6.0
-        vk[on, i + 1] = vk[on, i] + a0 * d + j * d * d / 2.0
-        ak[on, i + 1] = a0 + j * d
-    return n_pieces, tk, sk, vk, ak, jk
+    tables = ProfileTables(profiles, speeds=False)
+    if out is None:
+        return tables.t, tables.s, tables.size
+    out[0][:] = tables.t
+    out[1][:] = tables.s
+    return out[0], out[1], tables.size
