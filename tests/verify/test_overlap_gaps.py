@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -97,3 +98,81 @@ def test_gaps_decide_yes_and_no_past_a_pairwise_barrier() -> None:
     net = TimingNetwork(chains, {0: ("A", "B")}, 0.05)
     assert net._overlap_from_gaps("A", (0, 1), "B", (1, 2)) is _UNDECIDED
     assert net._overlap_from_gaps("A", (0, 1), "B", (1, 2), local=True) is _UNDECIDED
+
+
+def _closed_form_on_arrays(
+    net: TimingNetwork, a: str, sa: PosSpan, b: str, sb: PosSpan
+) -> tuple[float, ...] | bool | None:
+    """The closed form as it read the bound arrays ``_plo``/``_phi`` (before it read the prefix
+    sums' entries): ``False`` if a barrier lies between, ``None`` for "no", else the witness's
+    times in the order of the events."""
+    from ccr.verify.dbm import EPS, INF
+    from ccr.verify.stn import _events, _interp
+
+    events = _events(a, sa, b, sb)
+    start, origin = net._origin(events)
+    (p1, p2), (q1, q2) = sa, sb
+    for r, top in ((a, p1 if p2 is None else p2), (b, q1 if q2 is None else q2)):
+        steps = net._bar_steps[r]
+        k = int(np.searchsorted(steps, start[r]))
+        if k < len(steps) and steps[k] < top:
+            return False
+    plo_a, phi_a, plo_b, phi_b = net._plo[a], net._phi[a], net._plo[b], net._phi[b]
+    xl = _interp(plo_a, p1) - float(plo_a[start[a]])
+    xh = _interp(phi_a, p1) - float(phi_a[start[a]])
+    yl = _interp(plo_b, q1) - float(plo_b[start[b]])
+    yh = _interp(phi_b, q1) - float(phi_b[start[b]])
+    ph = INF if p2 is None else _interp(phi_a, p2) - _interp(phi_a, p1)
+    qh = INF if q2 is None else _interp(phi_b, q2) - _interp(phi_b, q1)
+    if ph <= EPS or qh <= EPS:
+        return None
+    lo_d, hi_d = max(xl - yh, -ph), min(xh - yl, qh)
+    if lo_d > hi_d + EPS or (xl - yh >= qh - EPS) or (xh - yl <= -ph + EPS):
+        return None
+    d = (lo_d + hi_d) / 2.0
+    x = min(max(xl, yl + d), xh)
+    y = x - d
+    base = 0.0 if origin is None else net.nominal.release[origin]
+    times = [base + x, base + y]
+    if p2 is not None:
+        times.append(base + x + ph)
+    if q2 is not None:
+        times.append(base + y + qh)
+    return tuple(times)
+
+
+@st.composite
+def synchronized_networks(draw: st.DrawFn) -> TimingNetwork:
+    """Two or three robots' chains of timed steps (some exact), with an all-robot barrier in the
+    middle or none: the closed form answers most questions on them."""
+    n = draw(st.integers(2, 3))
+    robots = [f"R{i}" for i in range(n)]
+    full = draw(st.booleans())
+    chains: dict[str, list[Step]] = {}
+    for r in robots:
+        steps = [
+            Step(draw(st.floats(0.1, 3.0)), drifts=draw(st.booleans())) for _ in range(draw(st.integers(2, 6)))
+        ]
+        if full:
+            steps.insert(draw(st.integers(0, len(steps))), Step(barrier=0))
+        chains[r] = steps
+    return TimingNetwork(chains, {0: robots} if full else {}, draw(st.sampled_from([0.02, 0.1, 0.3])))
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.one_of(pairwise_networks(), synchronized_networks()), st.data(), st.sampled_from([1.0, 0.5, 0.375, 1.0 / 4096.0]))
+def test_the_closed_form_is_the_one_on_the_bound_arrays(net: TimingNetwork, data: st.DataObject, scale: float) -> None:
+    # The closed form reads the prefix sums' entries it needs instead of the bound arrays: the
+    # same verdict and the same witness to the bit, on networks of the drift bisection too.
+    from ccr.verify.stn import _events
+
+    net = net.with_drift({r: e * scale for r, e in net.drift.items()}) if scale != 1.0 else net
+    for _ in range(6):
+        a = data.draw(st.sampled_from(net.robots))
+        b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
+        sa, sb = _span(net, data, a), _span(net, data, b)
+        want = _closed_form_on_arrays(net, a, sa, b, sb)
+        got = net._overlap_without_barriers(a, sa, b, sb, _events(a, sa, b, sb))
+        if isinstance(got, Witness):
+            got = tuple(got.times[ev] for ev in _events(a, sa, b, sb))
+        assert got == want
