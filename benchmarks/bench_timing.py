@@ -268,8 +268,12 @@ def print_scaling(
         for name, series in runs.items():
             per = [run.best / max(run.conflicts, 1) for run in series if run is not None]
             if len(per) == len(xs) >= 2:
-                fit = growth_exponent(xs, per)
-                print(f"exponent of CPU per collision in {label}, {name}: {fit:.2f} over {xs[0]}..{xs[-1]}")
+                line = f"exponent of CPU per collision in {label}, {name}: {growth_exponent(xs, per):.2f}"
+                line += f" over {xs[0]}..{xs[-1]}"
+                if len(xs) >= 4:
+                    # The smallest shows have a handful of collisions: fixed costs dominate them.
+                    line += f", {growth_exponent(xs[-3:], per[-3:]):.2f} over {xs[-3]}..{xs[-1]}"
+                print(line)
     return rows
 
 
