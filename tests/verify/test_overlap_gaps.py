@@ -172,7 +172,6 @@ def test_the_closed_form_is_the_one_on_the_bound_arrays(net: TimingNetwork, data
         b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
         sa, sb = _span(net, data, a), _span(net, data, b)
         want = _closed_form_on_arrays(net, a, sa, b, sb)
-        got = net._overlap_without_barriers(a, sa, b, sb, _events(a, sa, b, sb))
-        if isinstance(got, Witness):
-            got = tuple(got.times[ev] for ev in _events(a, sa, b, sb))
+        found = net._overlap_without_barriers(a, sa, b, sb, _events(a, sa, b, sb))
+        got = tuple(found.times[ev] for ev in _events(a, sa, b, sb)) if isinstance(found, Witness) else found
         assert got == want
