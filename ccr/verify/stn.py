@@ -81,6 +81,14 @@ _GAP_MARGIN = 1e-5
 #: Interpolation steps of the witness between the two extreme timings of a stretch pair.
 _WITNESS_STEPS = 60
 
+#: Questions of one origin that a network without its epoch graph answers on their own causal
+#: pasts before it builds the epoch graph (:meth:`TimingNetwork._gaps_locally`).  A past's graph
+#: and its bound table cost a few milliseconds per question, the epoch graph's once 15-60 ms for
+#: the benchmark's crowded 8 x 200 shows, after which a question is a look-up of its cached gap
+#: range: a network of the drift bisection asks one or a few questions, the show's own network
+#: tens of thousands.
+_LOCAL_QUESTIONS = 16
+
 #: An event: a robot and a boundary index in its chain (0 = show start, k = after its k-th step).
 Event = tuple[str, int]
 #: An occupancy interval of a robot: boundaries ``(p1, p2)``; ``p2 = None`` is "for ever".
@@ -376,6 +384,7 @@ class TimingNetwork:
         # A new dict, not cleared: a network from with_drift shares its parent's __dict__ values.
         self._gap_graphs: dict[int, tuple[PrecedenceGraph, _Nodes]] = {}
         self._gap_pairs: dict[tuple[int, int, int], _GapPair] = {}
+        self._local_asked: dict[int, int] = {}
 
     def _prefix_lists(self, r: str) -> tuple[list[float], list[float]]:
         """The plan's prefix sums of ``r``'s durations and of their drifting part, as lists (for
@@ -598,12 +607,25 @@ class TimingNetwork:
                 return fast
             # A network of the drift bisection: the gap decision's bound table costs far less
             # than one search (its whole-show simulations are what the flag avoids).
-            cheap = self._overlap_from_gaps(a, span_a, b, span_b, local=True)
+            cheap = self._overlap_from_gaps(a, span_a, b, span_b, local=None)
             if cheap is _UNDECIDED:
                 return self._overlap_by_search(a, span_a, b, span_b, closed_form=False)
         if cheap is not _UNDECIDED:
             return cheap
         return self._overlap_by_search(a, span_a, b, span_b)
+
+    def _gaps_locally(self, origin: int | None) -> bool:
+        """Whether the gap decision of a question without the prefilter should build the graph of
+        the question's own past (``True``) or use its stretch's epoch graph: the first
+        :data:`_LOCAL_QUESTIONS` of an origin go to their pasts unless the epoch graph exists
+        already.  Both give the same gap ranges (:meth:`_overlap_from_gaps`), so the choice only
+        moves the cost."""
+        key = -1 if origin is None else origin
+        if key in self._gap_graphs:
+            return False
+        asked = self._local_asked.get(key, 0)
+        self._local_asked[key] = asked + 1
+        return asked < _LOCAL_QUESTIONS
 
     def _overlap_by_search(
         self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, closed_form: bool = True
@@ -818,7 +840,7 @@ class TimingNetwork:
         return Witness(times, 0)
 
     def _overlap_from_gaps(
-        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, local: bool = False
+        self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, *, local: bool | None = False
     ) -> Witness | Literal[_Verdict.UNDECIDED] | None:
         """The exact answer from two longest gaps of the stretch's precedence graph, when each
         interval lies inside one stretch of its chain and neither robot's stretch feeds the
@@ -837,15 +859,18 @@ class TimingNetwork:
         ``(A, B)``, where a bisection finds it.
 
         ``local``: on the precedence graph of the question's causal past only, built for it (a
-        network of the drift bisection asks one question); else on the stretch's whole graph,
-        kept with its gap ranges for every question of the network.  The past holds every
-        ancestor of ``x`` and ``y`` with the same edges, so both give the same ranges; a stretch
-        end it lacks is no ancestor of either start.
+        network of the drift bisection asks one question); ``False``: on the stretch's whole
+        (epoch) graph, kept with its gap ranges for every question of the network; ``None``: the
+        questions without the prefilter, on the past for the first few of an origin and on the
+        epoch graph after them (:meth:`_gaps_locally`).  Both graphs give the same ranges
+        (docs/verification.md, "One epoch graph for every question"): the past holds every
+        ancestor of ``x`` and ``y`` with the same edges and ``t_x``, ``t_y`` depend on nothing
+        else; a stretch end it lacks is no ancestor of either start.
         """
         (p1, p2), (q1, q2) = span_a, span_b
         if a == b or p2 is None or q2 is None:
             return _UNDECIDED
-        if local:
+        if local is not False:
             # The origin of ``_origin``: the latest all-robot barrier that both intervals follow.
             full_a, full_b = self._full_after[a], self._full_after[b]
             k = min(bisect.bisect_right(full_a, min(p1, p2)), bisect.bisect_right(full_b, min(q1, q2)))
@@ -868,6 +893,8 @@ class TimingNetwork:
                 )
         events = [(a, p1), (b, q1), (a, p2), (b, q2)]
         start, origin = self._origin(events)
+        if local is None:
+            local = self._gaps_locally(origin)
         if local:
             g, nodes = self._precedence_graph(events, start, self._needed(events, start))
         else:
