@@ -87,7 +87,7 @@ _WITNESS_STEPS = 60
 #: the benchmark's crowded 8 x 200 shows, after which a question is a look-up of its cached gap
 #: range: a network of the drift bisection asks one or a few questions, the show's own network
 #: tens of thousands.
-_LOCAL_QUESTIONS = 16
+_LOCAL_QUESTIONS = 4
 
 #: An event: a robot and a boundary index in its chain (0 = show start, k = after its k-th step).
 Event = tuple[str, int]

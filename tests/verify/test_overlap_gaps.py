@@ -207,3 +207,78 @@ def test_the_closed_form_is_the_one_on_the_bound_arrays(net: TimingNetwork, data
         found = net._overlap_without_barriers(a, sa, b, sb, _events(a, sa, b, sb))
         got = tuple(found.times[ev] for ev in _events(a, sa, b, sb)) if isinstance(found, Witness) else found
         assert got == want
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pairwise_networks(), st.data())
+def test_the_epoch_graph_gives_the_pasts_gap_ranges(net: TimingNetwork, data: st.DataObject) -> None:
+    """The range of ``t_y - t_x`` read off the stretch's epoch graph is the one of the graph of
+    the question's own past (the oracle), and so is the decision; a question the past leaves to
+    the search for its structure (one start waits for the other robot) is left to it on both."""
+    import ccr.verify.stn as stn_module
+
+    for _ in range(4):
+        a = data.draw(st.sampled_from(net.robots))
+        b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
+        sa, sb = _span(net, data, a), _span(net, data, b)
+        ranges: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
+        verdicts = {}
+        for local in (True, False):
+            fresh = net.with_drift(net.drift)  # no gap pair kept from another question
+
+            def recorded(g: object, x: int, y: int, _local: bool = local) -> object:
+                pair = real(g, x, y)
+                ranges[_local].append((pair.low, pair.high))
+                return pair
+
+            real = stn_module._gap_pair
+            # On the graphs even in the origin's stretch (where the past needs none).
+            with patch.object(stn_module, "_gap_pair", recorded), patch.object(TimingNetwork, "_barrier_free", lambda *_: False):
+                verdicts[local] = fresh._overlap_from_gaps(a, sa, b, sb, local=local)
+        # Both ask for a range or neither (the structural tests agree), and the ranges agree up
+        # to the search's tolerance (docs/verification.md).
+        assert len(ranges[True]) == len(ranges[False]), (a, sa, b, sb, ranges)
+        past, epoch = [v for r in ranges[True] for v in r], [v for r in ranges[False] for v in r]
+        assert past == pytest.approx(epoch, rel=1e-9, abs=1e-9), (a, sa, b, sb)
+        if verdicts[True] is not _UNDECIDED and verdicts[False] is not _UNDECIDED:
+            assert (verdicts[True] is None) == (verdicts[False] is None), (a, sa, b, sb)
+
+
+@settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(pairwise_networks(), st.data())
+def test_many_questions_without_the_prefilter_answer_as_the_search(net: TimingNetwork, data: st.DataObject) -> None:
+    # More questions than go to their own pasts: the later ones use the epoch graph.
+    from ccr.verify.stn import _LOCAL_QUESTIONS
+
+    for _ in range(_LOCAL_QUESTIONS + 4):
+        a = data.draw(st.sampled_from(net.robots))
+        b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
+        sa, sb = _span(net, data, a), _span(net, data, b)
+        slow = net._overlap_by_search(a, sa, b, sb)
+        assert (net.can_overlap_at(a, sa, b, sb, prefilter=False) is None) == (slow is None), (a, sa, b, sb)
+
+
+def test_a_network_asked_many_questions_builds_its_epoch_graph_once() -> None:
+    from ccr.verify.stn import _LOCAL_QUESTIONS
+
+    chains = {
+        "A": [Step(10.0), Step(barrier=0), Step(10.0), Step(1.0), Step(2.0)],
+        "B": [Step(22.5), Step(1.0), Step(3.0)],
+        "C": [Step(9.0), Step(barrier=0), Step(5.0), Step(4.0)],
+    }
+    net = TimingNetwork(chains, {0: ("A", "C")}, 0.05)
+    built: list[object] = []
+    real = TimingNetwork._precedence_graph
+
+    def counted(self: TimingNetwork, *args: object) -> object:
+        built.append(args)
+        return real(self, *args)  # type: ignore[arg-type]
+
+    answers = []
+    with patch.object(TimingNetwork, "_precedence_graph", counted):
+        for _ in range(_LOCAL_QUESTIONS + 10):
+            answers.append(net.can_overlap_at("A", (3, 4), "B", (1, 2), prefilter=False))
+    # The first questions build their pasts' graphs, then one epoch graph serves all the others.
+    assert len(built) == _LOCAL_QUESTIONS + 1
+    assert -1 in net._gap_graphs
+    assert all(isinstance(w, Witness) for w in answers)
