@@ -11,8 +11,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ccr.verify.precedence import max_gap, max_gap_timing, node_times
-from ccr.verify.stn import _UNDECIDED, PosSpan, Step, TimingNetwork, Witness
+from ccr.verify.precedence import PrecedenceGraph, max_gap, max_gap_timing, node_times
+from ccr.verify.stn import _UNDECIDED, PosSpan, Step, TimingNetwork, Witness, _GapPair
 from tests.verify.test_precedence import EXAMPLES, pairwise_networks
 
 
@@ -209,32 +209,42 @@ def test_the_closed_form_is_the_one_on_the_bound_arrays(net: TimingNetwork, data
         assert got == want
 
 
+def _recorded_ranges(
+    net: TimingNetwork, a: str, sa: PosSpan, b: str, sb: PosSpan, local: bool
+) -> tuple[list[tuple[float, float]], object]:
+    """The gap ranges the gap decision computes (on the past's graph or the epoch graph) and
+    its verdict, on a fresh network (no gap pair kept from another question) and on the graph
+    even in the origin's stretch (where the past needs none)."""
+    import ccr.verify.stn as stn_module
+
+    real = stn_module._gap_pair
+    seen: list[tuple[float, float]] = []
+
+    def recorded(g: PrecedenceGraph, x: int, y: int) -> _GapPair:
+        pair = real(g, x, y)
+        seen.append((pair.low, pair.high))
+        return pair
+
+    fresh = net.with_drift(net.drift)
+    with patch.object(stn_module, "_gap_pair", recorded), patch.object(TimingNetwork, "_barrier_free", lambda *_: False):
+        verdict = fresh._overlap_from_gaps(a, sa, b, sb, local=local)
+    return seen, verdict
+
+
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pairwise_networks(), st.data())
 def test_the_epoch_graph_gives_the_pasts_gap_ranges(net: TimingNetwork, data: st.DataObject) -> None:
     """The range of ``t_y - t_x`` read off the stretch's epoch graph is the one of the graph of
     the question's own past (the oracle), and so is the decision; a question the past leaves to
     the search for its structure (one start waits for the other robot) is left to it on both."""
-    import ccr.verify.stn as stn_module
-
     for _ in range(4):
         a = data.draw(st.sampled_from(net.robots))
         b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
         sa, sb = _span(net, data, a), _span(net, data, b)
-        ranges: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
+        ranges: dict[bool, list[tuple[float, float]]] = {}
         verdicts = {}
         for local in (True, False):
-            fresh = net.with_drift(net.drift)  # no gap pair kept from another question
-
-            def recorded(g: object, x: int, y: int, _local: bool = local) -> object:
-                pair = real(g, x, y)
-                ranges[_local].append((pair.low, pair.high))
-                return pair
-
-            real = stn_module._gap_pair
-            # On the graphs even in the origin's stretch (where the past needs none).
-            with patch.object(stn_module, "_gap_pair", recorded), patch.object(TimingNetwork, "_barrier_free", lambda *_: False):
-                verdicts[local] = fresh._overlap_from_gaps(a, sa, b, sb, local=local)
+            ranges[local], verdicts[local] = _recorded_ranges(net, a, sa, b, sb, local)
         # Both ask for a range or neither (the structural tests agree), and the ranges agree up
         # to the search's tolerance (docs/verification.md).
         assert len(ranges[True]) == len(ranges[False]), (a, sa, b, sb, ranges)
