@@ -371,11 +371,15 @@ class ProfileTables:
         if inner.size:
             k = j[inner]
             xi = x[inner]
-            slope = (fp[k + 1] - fp[k]) / (xp[k + 1] - xp[k])
-            val = slope * (xi - xp[k]) + fp[k]
+            # np.interp computes the same quotients silently: a subnormal knot spacing overflows
+            # to inf, and the fall-backs below give what np.interp gives.
+            with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+                slope = (fp[k + 1] - fp[k]) / (xp[k + 1] - xp[k])
+                val = slope * (xi - xp[k]) + fp[k]
             bad = np.isnan(val)
             if bad.any():
-                val[bad] = slope[bad] * (xi[bad] - xp[k[bad] + 1]) + fp[k[bad] + 1]
+                with np.errstate(over="ignore", invalid="ignore"):
+                    val[bad] = slope[bad] * (xi[bad] - xp[k[bad] + 1]) + fp[k[bad] + 1]
                 still = np.isnan(val) & (fp[k] == fp[k + 1])
                 val[still] = fp[k[still]]
             out[inner] = val
