@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path as FilePath
 from typing import Any, TypeVar, cast
 
+from ccr.defaults import MAX_LENGTH, MAX_SAMPLES, MAX_SAMPLES_PER_ROBOT, MAX_SHOW_SECONDS
 from ccr.diagnostics import Diagnostic, SrcLoc
 from ccr.ir import (
     ArcSpec,
@@ -135,6 +136,18 @@ class _Reader:
             raise self.fail(f"expected text, not {value!r}")
         return value
 
+    def obj(self, value: Any) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.fail(f"expected an object, not {type(value).__name__}")
+        return value
+
+    def bounded(self, value: Any, limit: float, what: str) -> float:
+        """A finite number of at most ``limit`` in size: see :data:`MAX_PIECE_VALUE`."""
+        number = self.num(value)
+        if abs(number) > limit:
+            raise self.fail(f"{what} of {number:g} is beyond any plan CCR writes (at most {limit:g})")
+        return number
+
     def items(self, value: Any) -> list[Any]:
         if not isinstance(value, list):
             raise self.fail(f"expected a list, not {type(value).__name__}")
@@ -156,8 +169,11 @@ class _Reader:
         return Color(r, g, b)
 
     def pose(self, value: Any) -> Pose:
+        def coordinate(number: Any) -> float:
+            return self.bounded(number, MAX_POSE_VALUE, "a pose coordinate or heading")
+
         return Pose(
-            self.get(value, "x", self.num), self.get(value, "y", self.num), self.get(value, "heading", self.num)
+            self.get(value, "x", coordinate), self.get(value, "y", coordinate), self.get(value, "heading", coordinate)
         )
 
     def plan(self, data: object, consume: bool = False) -> Plan:
@@ -198,6 +214,7 @@ class _Reader:
             if unknown:
                 raise self.fail(f"barrier names unknown robot(s) {', '.join(sorted(unknown))}")
         barriers, duration = _exact_times(barriers, dict(parsed), duration)
+        self._check_size(duration, dt, len(parsed))
         times = sample_times(duration, dt)
         robots = [RobotPlan(decl, segments, evaluate_robot(decl, segments, times)) for decl, segments in parsed]
         diagnostics = tuple(self.diagnostic(d) for d in data.get("diagnostics", []))
@@ -210,6 +227,21 @@ class _Reader:
             barriers=tuple(barriers),
             diagnostics=diagnostics,
         )
+
+    def _check_size(self, duration: float, dt: float, robots: int) -> None:
+        """Refuse, before any sample array is allocated, a plan over the limits ``ccr compile``
+        keeps to (docs/decisions.md, "Size limits"): no plan CCR wrote is refused here."""
+        if duration > MAX_SHOW_SECONDS:
+            raise PlanFileError(
+                f"{self.where}: the show lasts {duration:.4g} s, more than a plan holds "
+                f"({MAX_SHOW_SECONDS:g} s); recompile the script with `ccr compile` to get a valid plan"
+            )
+        samples = math.floor(duration / dt) + 2
+        if samples > MAX_SAMPLES_PER_ROBOT or samples * max(1, robots) > MAX_SAMPLES:
+            raise PlanFileError(
+                f"{self.where}: dt = {dt:g} s gives {samples:,} samples per robot, more than a plan holds; "
+                "recompile the script with `ccr compile` to get a valid plan"
+            )
 
     def scene(self, value: Any) -> Scene:
         areas = tuple(
@@ -241,7 +273,7 @@ class _Reader:
     def robot_type(self, value: Any) -> RobotType:
         from ccr.ir.robot_types import validate_robot_type
 
-        fp = self.get(value, "footprint", dict)
+        fp = self.get(value, "footprint", self.obj)
         drift = value.get("drift") if isinstance(value, dict) else None
         rtype = RobotType(
             name=self.get(value, "name", self.text),
@@ -323,16 +355,16 @@ class _Reader:
             control,
         )
         t_start, t_end = _finite(mj["t_start"]), _finite(mj["t_end"])
-        if t_end < t_start:
+        if t_end < t_start or _timing_fault(profile, t_start, t_end) is not None:
             raise _UnusualError
         return PlannedSegment(seg, Motion(seg, path, profile), t_start, t_end)
 
     def _segment_checked(self, robot: str, index: int, value: Any) -> PlannedSegment:
         if not isinstance(value, dict) or "motion" not in value:
             raise self.fail("segment without its exact motion (written by CCR before plans could be loaded)")
-        mj = self.get(value, "motion", dict)
+        mj = self.get(value, "motion", self.obj)
         spec = self.get(mj, "spec", self.spec)
-        sp = self.get(mj, "speed", dict)
+        sp = self.get(mj, "speed", self.obj)
         speed = SpeedSettings(
             self.get(sp, "max_speed", self.num),
             self.get(sp, "acceleration", self.num),
@@ -362,6 +394,9 @@ class _Reader:
         t_start, t_end = self.get(mj, "t_start", self.num), self.get(mj, "t_end", self.num)
         if t_end < t_start:
             raise self.fail("t_end before t_start")
+        fault = _timing_fault(profile, t_start, t_end)
+        if fault is not None:
+            raise self.fail(fault)
         return PlannedSegment(seg, Motion(seg, path, profile), t_start, t_end)
 
     def spec(self, value: Any) -> SegmentSpec:
@@ -403,7 +438,8 @@ class _Reader:
             part = self.items(raw)
             if len(part) != 4:
                 raise self.fail("a path piece is [gear, length, k_start, k_end]")
-            gear, length, k0, k1 = (self.num(x) for x in part)
+            gear, length = self.num(part[0]), self.bounded(part[1], MAX_LENGTH, "a path piece's length")
+            k0, k1 = (self.bounded(x, MAX_PIECE_VALUE, "a path piece's curvature") for x in part[2:])
             if length < 0:
                 raise self.fail("a path piece has a negative length")
             pieces.append(PathPiece(self.gear(gear), length, k0, k1))
@@ -415,7 +451,8 @@ class _Reader:
             part = self.items(raw)
             if len(part) != 3:
                 raise self.fail("a profile piece is [duration, acceleration, jerk]")
-            d, a0, j = (self.num(x) for x in part)
+            d = self.bounded(part[0], MAX_SHOW_SECONDS, "a profile piece's duration")
+            a0, j = (self.bounded(x, MAX_PIECE_VALUE, "a profile piece's acceleration or jerk") for x in part[1:])
             if d < 0:
                 raise self.fail("a profile piece has a negative duration")
             pieces.append((d, a0, j))
@@ -428,11 +465,11 @@ class _Reader:
         self.at.append(f"barriers.{index}")
         try:
             robots = tuple(self.text(r) for r in self.get(value, "robots", self.items))
-            before = self.get(value, "segments_before", dict)
+            before = self.get(value, "segments_before", self.obj)
             after = tuple((r, int(self.num(before[r]))) for r in robots if r in before)
             if len(after) != len(robots):
                 raise self.fail("segments_before must name every participant")
-            arrivals_json = self.get(value, "arrivals", dict)
+            arrivals_json = self.get(value, "arrivals", self.obj)
             arrivals = tuple((r, self.num(arrivals_json[r])) for r in robots if r in arrivals_json)
             barrier = Barrier(index, robots, self.get(value, "src", self.src), after)
             return PlannedBarrier(barrier, self.get(value, "t", self.num), arrivals)
@@ -472,7 +509,10 @@ def _finite(value: Any) -> float:
 def _fast_pose(value: Any) -> Pose:
     if type(value) is not dict:
         raise _UnusualError
-    return Pose(_finite(value["x"]), _finite(value["y"]), _finite(value["heading"]))
+    x, y, heading = _finite(value["x"]), _finite(value["y"]), _finite(value["heading"])
+    if not (abs(x) <= MAX_POSE_VALUE and abs(y) <= MAX_POSE_VALUE and abs(heading) <= MAX_POSE_VALUE):
+        raise _UnusualError
+    return Pose(x, y, heading)
 
 
 def _fast_src(value: Any) -> SrcLoc | None:
@@ -504,7 +544,7 @@ def _fast_path(value: Any) -> Path:
         if type(part) is not list or len(part) != 4:
             raise _UnusualError
         gear, length, k0, k1 = (_finite(x) for x in part)
-        if length < 0:
+        if not 0.0 <= length <= MAX_LENGTH or not (abs(k0) <= MAX_PIECE_VALUE and abs(k1) <= MAX_PIECE_VALUE):
             raise _UnusualError
         pieces.append(PathPiece(_fast_gear(gear), length, k0, k1))
     return Path(start, tuple(pieces))
@@ -521,13 +561,43 @@ def _fast_profile(value: Any) -> Profile:
         if type(part) is not list or len(part) != 3:
             raise _UnusualError
         d, a0, j = (_finite(x) for x in part)
-        if d < 0:
+        if not 0.0 <= d <= MAX_SHOW_SECONDS or not (abs(a0) <= MAX_PIECE_VALUE and abs(j) <= MAX_PIECE_VALUE):
             raise _UnusualError
         pieces.append((d, a0, j))
     v0, length = _finite(value["v0"]), _finite(value["length"])
     if v0 < 0 or length < 0:
         raise _UnusualError
     return Profile(tuple(pieces), v0, length)
+
+
+#: The largest curvature (1/m), acceleration (m/s^2) or jerk (m/s^3) a plan's pieces may hold: a
+#: million, thousands of times any robot's. Bounded values keep every sample finite (a curvature
+#: of 1e308 made the headings infinite; the sum of 1e308 s pieces, the sample count).
+MAX_PIECE_VALUE = 1e6
+
+#: The largest pose coordinate (m) or unwrapped heading (degrees) a plan may hold: far beyond
+#: any stage or any show's turning, and small enough that every sample stays finite when scaled.
+MAX_POSE_VALUE = 1e9
+
+#: How far (s) a segment's profile may end from its ``t_end``: CCR writes both exactly, so they
+#: differ by float rounding only (under 1e-14 s in the examples); a microsecond is the times'
+#: reading precision.
+PROFILE_TIME_TOLERANCE = 1e-6
+
+
+def _timing_fault(profile: Profile, t_start: float, t_end: float) -> str | None:
+    """Why a segment's profile does not fit its times, or None. A profile must last exactly as
+    long as its segment, and neither may outlast the longest show: a piece of 1e308 s would make
+    the tabulation's sample count overflow (the checked reader names the segment instead)."""
+    lasts = profile.duration
+    if not lasts <= MAX_SHOW_SECONDS or t_end > MAX_SHOW_SECONDS:
+        return f"the segment lasts past the longest show a plan holds ({MAX_SHOW_SECONDS:g} s)"
+    if abs(lasts - (t_end - t_start)) > PROFILE_TIME_TOLERANCE:
+        return (
+            f"the speed profile lasts {lasts:.9g} s but the segment {t_end - t_start:.9g} s "
+            f"(t_start {t_start:.9g}, t_end {t_end:.9g})"
+        )
+    return None
 
 
 def _exact_times(

@@ -92,10 +92,9 @@ def _paths(value: Any, at: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
     return out
 
 
-# Slow-marked for now: Hypothesis reports its data generation as flaky ("the second run stopped
-# drawing earlier") in a fresh CI clone and when run after other tests; the cause is not found yet
-# (the closing note of session 4 has it as an open lead). Run it with -m slow.
-@pytest.mark.slow
+# Hypothesis once reported this property as flaky ("the second run stopped drawing earlier"): that
+# was its shrinker meeting real failures, a profile piece of 1e308 s that overflowed the sample
+# count and a non-object "motion" that crashed the checked reader. Both readers now refuse them.
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data(), replacement=odd_values, delete=st.booleans())
 def test_an_unusual_segment_reads_or_fails_as_the_checked_reader_says(
@@ -105,9 +104,10 @@ def test_an_unusual_segment_reads_or_fails_as_the_checked_reader_says(
     # example, and a reader that changed one would change what later examples draw.
     doc = copy.deepcopy(document)
     replacement = copy.deepcopy(replacement)
-    robot = data.draw(st.sampled_from(doc["robots"]))
-    segment = data.draw(st.sampled_from(robot["segments"]))
-    where = data.draw(st.sampled_from(_paths(segment)))
+    robot = doc["robots"][data.draw(st.integers(0, len(doc["robots"]) - 1))]
+    segment = robot["segments"][data.draw(st.integers(0, len(robot["segments"]) - 1))]
+    places = _paths(segment)
+    where = places[data.draw(st.integers(0, len(places) - 1))]
     parent = segment
     for key in where[:-1]:
         parent = parent[key]
@@ -135,3 +135,34 @@ def test_load_plan_reads_what_plan_from_json_reads_and_leaves_the_collector_as_i
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+def _segment(doc: dict[str, Any]) -> dict[str, Any]:
+    segment: dict[str, Any] = doc["robots"][0]["segments"][0]
+    return segment
+
+
+@pytest.mark.parametrize(
+    ("change", "says"),
+    [
+        # Each would have crashed or allocated without bound: an overflowing sample count, a
+        # non-object motion handed to dict(), infinite headings, a billion samples.
+        pytest.param(lambda d: _segment(d)["motion"]["profile"]["pieces"][1].__setitem__(0, 1e308),
+                     "a profile piece's duration of 1e+308", id="endless-piece"),
+        pytest.param(lambda d: _segment(d)["motion"]["profile"]["pieces"][1].__setitem__(0, 5.0),
+                     "the speed profile lasts", id="profile-longer-than-segment"),
+        pytest.param(lambda d: _segment(d).__setitem__("motion", 1.5), "expected an object, not float", id="motion"),
+        pytest.param(lambda d: _segment(d)["motion"]["path"]["pieces"][0].__setitem__(3, 1e308),
+                     "a path piece's curvature", id="curvature"),
+        pytest.param(lambda d: _segment(d)["motion"]["end"].__setitem__("y", 1e308),
+                     "a pose coordinate or heading", id="pose"),
+        pytest.param(lambda d: d.__setitem__("dt", 1e-9), "samples per robot", id="dt"),
+    ],
+)
+def test_a_plan_no_ccr_writes_is_refused_with_its_place(document: dict[str, Any], change: Any, says: str) -> None:
+    doc = copy.deepcopy(document)
+    change(doc)
+    for read in (_outcome, _checked):
+        outcome = read(copy.deepcopy(doc))
+        assert isinstance(outcome, str) and says in outcome, outcome
+        assert "recompile" in outcome

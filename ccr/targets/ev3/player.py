@@ -1256,8 +1256,7 @@ class Channel(object):
             except (BlockingIOError, InterruptedError):
                 sent = 0
             except (OSError, socket.error) as exc:
-                self.close()
-                raise LinkError("the link to %s broke while sending (%s)" % (self.peer, exc))
+                raise self._broken("the link to %s broke while sending (%s)" % (self.peer, exc))
             del self._out[:sent]
             if not self._out:
                 return
@@ -1265,8 +1264,7 @@ class Channel(object):
             if remaining <= 0:
                 if timeout > 0 or len(self._out) > MAX_PENDING:
                     pending = len(self._out)
-                    self.close()
-                    raise LinkError("%s does not read what is sent to it (%d bytes pending)" % (self.peer, pending))
+                    raise self._broken("%s does not read what is sent to it (%d bytes pending)" % (self.peer, pending))
                 return
             select.select([], [self.sock], [], remaining)
 
@@ -1315,8 +1313,7 @@ class Channel(object):
             try:
                 readable, _w, _x = select.select([self.sock], [], [], max(0.0, remaining))
             except (OSError, ValueError, select.error) as exc:
-                self.close()
-                raise LinkError("the link to %s failed (%s)" % (self.peer, exc))
+                raise self._broken("the link to %s failed (%s)" % (self.peer, exc))
             if not readable:
                 return None
             try:
@@ -1324,15 +1321,13 @@ class Channel(object):
             except (BlockingIOError, InterruptedError):
                 continue
             except (OSError, socket.error) as exc:
-                self.close()
-                raise LinkError("the link to %s broke (%s)" % (self.peer, exc))
+                raise self._broken("the link to %s broke (%s)" % (self.peer, exc))
             if not data:
                 held = len(self._in)
-                self.close()
                 if held:
-                    raise LinkError("truncated frame: %s closed the link after %d bytes of an unfinished frame"
-                                    % (self.peer, held))
-                raise LinkError("%s closed the link" % self.peer)
+                    raise self._broken("truncated frame: %s closed the link after %d bytes of an unfinished frame"
+                                       % (self.peer, held))
+                raise self._broken("%s closed the link" % self.peer)
             self._in += data
             self.last_bytes = time.monotonic()
 
@@ -1364,10 +1359,10 @@ class Channel(object):
     def _garbage(self, reason):
         # type: (str) -> None
         # The stream is out of step: nothing after this can be framed again.
-        self.close()
         if self.side == PLAYER and not self.established:
+            self.close()
             raise HandshakeError("refused %s: %s" % (self.peer, reason))
-        raise LinkError("refused %s: %s" % (self.peer, reason))
+        raise self._broken("refused %s: %s" % (self.peer, reason))
 
     def _open(self, frame):
         # type: (bytes) -> Optional[Dict[str, Any]]
@@ -1464,6 +1459,18 @@ class Channel(object):
         self.last_valid = time.monotonic()
         self.established = True
         self.send("ready")
+
+    def _broken(self, reason):
+        # type: (str) -> LinkError
+        """Close the channel for ``reason`` and return the error to raise.
+
+        The reason is recorded before the socket closes: another thread sending on this channel
+        (the conductor's heartbeat) must report why it closed, not only that it is closed.
+        """
+        if self.closed_because is None:
+            self.closed_because = reason
+        self.close()
+        return LinkError(reason)
 
     def _closed_error(self):
         # type: () -> LinkError

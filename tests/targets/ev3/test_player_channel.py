@@ -204,6 +204,31 @@ def test_truncated_frame_ends_the_link_with_its_reason(link: tuple[player.Channe
     assert side.closed
 
 
+def test_a_send_racing_the_close_reports_why_the_link_closed(link: tuple[player.Channel, player.Channel]) -> None:
+    # The conductor's heartbeat sends from its main thread while the worker thread reads. If the
+    # send lands between the socket closing and the reason being recorded, the show used to be
+    # reported lost for "connection closed" with no reason (a flaky stage test caught it). The
+    # close is wrapped so that a send runs at exactly that moment.
+    conductor, side = link
+    raced: list[str] = []
+    close = side.close
+
+    def close_then_send() -> None:
+        close()
+        try:
+            side.send("ping")
+        except player.LinkError as exc:
+            raced.append(exc.reason)
+
+    side.close = close_then_send  # type: ignore[method-assign]
+    frame = _session_frame(conductor, 2)
+    conductor.sock.sendall(frame[: len(frame) // 2])
+    conductor.sock.shutdown(socket.SHUT_WR)
+    with pytest.raises(player.LinkError, match="truncated frame"):
+        side.receive(timeout=1.0)
+    assert len(raced) == 1 and "truncated frame" in raced[0], raced
+
+
 def test_oversized_length_is_refused_before_any_allocation(link: tuple[player.Channel, player.Channel]) -> None:
     conductor, side = link
     conductor.sock.sendall(player.HEADER.pack(player.MAGIC, player.PROTOCOL_VERSION, player.MAX_PAYLOAD + 1))
