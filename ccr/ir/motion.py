@@ -212,21 +212,8 @@ def _knots(
     pieces: Sequence[ProfilePiece], v0: float
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Time, progress, speed, acceleration and jerk at the start of every piece (one more knot
-    than pieces closes the last one)."""
-    n = len(pieces)
-    tk = np.zeros(n + 1)
-    sk = np.zeros(n + 1)
-    vk = np.zeros(n + 1)
-    ak = np.zeros(n + 1)
-    jk = np.zeros(n + 1)
-    vk[0] = v0
-    for i, (d, a0, j) in enumerate(pieces):
-        ak[i] = a0
-        jk[i] = j
-        tk[i + 1] = tk[i] + d
-        sk[i + 1] = sk[i] + vk[i] * d + a0 * d * d / 2.0 + j * d**3 / 6.0
-        vk[i + 1] = vk[i] + a0 * d + j * d * d / 2.0
-        ak[i + 1] = a0 + j * d
+    than pieces closes the last one): :func:`_knots_list` as arrays (rows of one block)."""
+    tk, sk, vk, ak, jk = np.array(_knots_list(pieces, v0), dtype=np.float64)
     return tk, sk, vk, ak, jk
 
 
@@ -340,32 +327,48 @@ class ProfileTables:
         """``profiles[seg[i]].at(t[i])`` for every ``i``: (s, v), bit for bit."""
         tc = np.clip(t, 0.0, self.duration[seg])
         first, last = self.first[seg], self.last[seg]
-        tab_t = self.t
         # The grid is uniform: guess the knot from the time, then correct it exactly.
         span = self.duration[seg]
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             frac = np.where(span > 0.0, tc / span, 0.0)
             guess = np.nan_to_num(np.floor(frac * (last - first)))
+        j = self.knots(self.t, first, last, tc, guess)
+        s = self.interpolate(self.t, self.s, j, first, last, tc)
+        return s, self.interpolate(self.t, self.v, j, first, last, tc)
+
+    @staticmethod
+    def knots(
+        xp: FloatArray,
+        first: npt.NDArray[np.intp],
+        last: npt.NDArray[np.intp],
+        x: FloatArray,
+        guess: FloatArray,
+    ) -> npt.NDArray[np.intp]:
+        """The knot ``j`` of each ``x[i]`` in its table ``xp[first[i] : last[i] + 1]`` (times,
+        non-decreasing) as ``np.interp`` finds it: the last with ``xp[j] <= x``, ``first[i]`` if
+        none is.  ``guess`` is where to start, a knot offset from ``first`` (a float: clipped to
+        the table); each step moves every ``j`` one knot towards its own, so a good guess is a
+        step or two.  The one search for :meth:`at` and the verifier's ``_ProfileTable``."""
         j = first + np.clip(guess, 0.0, (last - first).astype(np.float64)).astype(np.intp)
         while True:
-            up = (j < last) & (tab_t[np.minimum(j + 1, last)] <= tc)
-            down = (j > first) & (tab_t[j] > tc)
+            up = (j < last) & (xp[np.minimum(j + 1, last)] <= x)
+            down = (j > first) & (xp[j] > x)
             if not (up.any() or down.any()):
-                break
+                return j
             j = j + up - down
-        return self._interp(j, first, last, tc, self.s), self._interp(j, first, last, tc, self.v)
 
-    def _interp(
-        self,
+    @staticmethod
+    def interpolate(
+        xp: FloatArray,
+        fp: FloatArray,
         j: npt.NDArray[np.intp],
         first: npt.NDArray[np.intp],
         last: npt.NDArray[np.intp],
         x: FloatArray,
-        fp: FloatArray,
     ) -> FloatArray:
-        """``np.interp``'s arithmetic: ``fp[j]`` at a knot or past the last one, else
-        ``slope * (x - t[j]) + fp[j]`` (its fall-backs for non-finite slopes included)."""
-        xp = self.t
+        """``np.interp``'s arithmetic at the knots ``j`` of :meth:`knots`: ``fp[j]`` at a knot,
+        before the first or past the last one, else ``slope * (x - xp[j]) + fp[j]`` (its
+        fall-backs for non-finite slopes included)."""
         out: FloatArray = fp[j].copy()
         inner = np.flatnonzero((j < last) & (xp[j] != x) & (x >= xp[first]))
         if inner.size:
@@ -433,14 +436,23 @@ def _evaluate_many(
 def _knots_list(
     pieces: Sequence[ProfilePiece], v0: float
 ) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
-    """:func:`_knots` in Python floats (the same operations in the same order, so the same numbers)."""
+    """The knots of :func:`_knots` in Python floats: the one recurrence, for :func:`_knots` and
+    :func:`_evaluate_many` alike.
+
+    Each step is one IEEE double operation whether the running values are Python floats or
+    float64 (both round to nearest; ``d**3`` is the same ``pow`` of the same ``d``), so these
+    are the numbers the recurrence once computed in float64 arrays, bit for bit
+    (``tests/ir/test_profile.py``); in lists it runs at Python speed, not per-element numpy.
+    ``v0`` is made a float as storing it in a float64 array did, so an int ``v0`` adds in
+    floating point too.
+    """
     n = len(pieces)
     tk = [0.0] * (n + 1)
     sk = [0.0] * (n + 1)
     vk = [0.0] * (n + 1)
     ak = [0.0] * (n + 1)
     jk = [0.0] * (n + 1)
-    vk[0] = v0
+    vk[0] = float(v0)
     for i, (d, a0, j) in enumerate(pieces):
         ak[i] = a0
         jk[i] = j

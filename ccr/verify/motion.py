@@ -436,32 +436,9 @@ class _ProfileTable:
         tc = np.clip(t, 0.0, self.duration[seg])
         first, last = self.first[seg], self.last[seg]
         with np.errstate(invalid="ignore", over="ignore"):  # 0 * inf and inf: see __init__
-            guess = np.clip(np.nan_to_num(np.floor(tc * self._per_second[seg])), 0.0, (last - first).astype(np.float64))
-        j = first + guess.astype(np.intp)
-        tab_t, tab_s = self.t, self.s
-        while True:
-            up = (j < last) & (tab_t[np.minimum(j + 1, last)] <= tc)
-            down = (j > first) & (tab_t[j] > tc)
-            if not (up.any() or down.any()):
-                break
-            j = j + up - down
-        out: FloatArray = tab_s[j].copy()
-        inner = np.flatnonzero((j < last) & (tab_t[j] != tc) & (tc >= tab_t[first]))
-        if inner.size:
-            k = j[inner]
-            x = tc[inner]
-            slope = (tab_s[k + 1] - tab_s[k]) / (tab_t[k + 1] - tab_t[k])
-            val = slope * (x - tab_t[k]) + tab_s[k]
-            bad = np.isnan(val)
-            if bad.any():
-                # np.interp's fallbacks for infinite slopes.
-                val[bad] = slope[bad] * (x[bad] - tab_t[k[bad] + 1]) + tab_s[k[bad] + 1]
-                still = np.isnan(val) & (tab_s[k] == tab_s[k + 1])
-                val[still] = tab_s[k[still]]
-            out[inner] = val
-        below = tc < tab_t[first]
-        out[below] = tab_s[first[below]]
-        return out
+            guess = np.nan_to_num(np.floor(tc * self._per_second[seg]))
+        j = ProfileTables.knots(self.t, first, last, tc, guess)
+        return ProfileTables.interpolate(self.t, self.s, j, first, last, tc)
 
 
 def _counts(profiles: list[Profile]) -> tuple[FloatArray, npt.NDArray[np.intp]]:
