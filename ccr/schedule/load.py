@@ -13,7 +13,7 @@ import gc
 import json
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path as FilePath
 from typing import Any, TypeVar, cast
 
@@ -423,11 +423,10 @@ class _Reader:
         raise self.fail(f"unknown instruction spec {kind!r}")
 
     def gear(self, value: float) -> Gear:
-        if value == 1:
-            return 1
-        if value == -1:
-            return -1
-        raise self.fail(f"a gear is 1 or -1, not {value!r}")
+        try:
+            return _fast_gear(value)
+        except _UnusualError:
+            raise self.fail(f"a gear is 1 or -1, not {value!r}") from None
 
     def path(self, value: Any) -> Path | None:
         if value is None:
@@ -525,6 +524,7 @@ def _fast_src(value: Any) -> SrcLoc | None:
 
 
 def _fast_gear(value: float) -> Gear:
+    """A gear, 1 or -1 (:meth:`_Reader.gear` too, which explains the error)."""
     if value == 1:
         return 1
     if value == -1:
@@ -532,35 +532,32 @@ def _fast_gear(value: float) -> Gear:
     raise _UnusualError
 
 
-def _fast_path(value: Any) -> Path:
+def _fast_pieces(value: Any, width: int) -> Iterator[list[float]]:
+    """The ``pieces`` of a path or profile object as CCR writes them: lists of ``width``
+    :func:`_finite` numbers (each reader checks its own bounds)."""
     if type(value) is not dict:
         raise _UnusualError
-    start = _fast_pose(value["start"])
     raw = value["pieces"]
     if type(raw) is not list:
         raise _UnusualError
-    pieces = []
     for part in raw:
-        if type(part) is not list or len(part) != 4:
+        if type(part) is not list or len(part) != width:
             raise _UnusualError
-        gear, length, k0, k1 = (_finite(x) for x in part)
+        yield [_finite(x) for x in part]
+
+
+def _fast_path(value: Any) -> Path:
+    pieces = []
+    for gear, length, k0, k1 in _fast_pieces(value, 4):
         if not 0.0 <= length <= MAX_LENGTH or not (abs(k0) <= MAX_PIECE_VALUE and abs(k1) <= MAX_PIECE_VALUE):
             raise _UnusualError
         pieces.append(PathPiece(_fast_gear(gear), length, k0, k1))
-    return Path(start, tuple(pieces))
+    return Path(_fast_pose(value["start"]), tuple(pieces))
 
 
 def _fast_profile(value: Any) -> Profile:
-    if type(value) is not dict:
-        raise _UnusualError
-    raw = value["pieces"]
-    if type(raw) is not list:
-        raise _UnusualError
     pieces = []
-    for part in raw:
-        if type(part) is not list or len(part) != 3:
-            raise _UnusualError
-        d, a0, j = (_finite(x) for x in part)
+    for d, a0, j in _fast_pieces(value, 3):
         if not 0.0 <= d <= MAX_SHOW_SECONDS or not (abs(a0) <= MAX_PIECE_VALUE and abs(j) <= MAX_PIECE_VALUE):
             raise _UnusualError
         pieces.append((d, a0, j))
