@@ -193,7 +193,7 @@ def test_end_speeds_equal_each_profiles_end_speed(
 def _old_search(xp: np.ndarray, first: np.ndarray, last: np.ndarray, x: np.ndarray, guess: np.ndarray) -> np.ndarray:
     """The knot search as 776dec8 wrote it twice (``ProfileTables.at``, the verifier's
     ``_ProfileTable.progress``), after the guess each computed."""
-    j = first + np.clip(guess, 0.0, (last - first).astype(np.float64)).astype(np.intp)
+    j: np.ndarray = first + np.clip(guess, 0.0, (last - first).astype(np.float64)).astype(np.intp)
     while True:
         up = (j < last) & (xp[np.minimum(j + 1, last)] <= x)
         down = (j > first) & (xp[j] > x)
@@ -207,7 +207,7 @@ def _old_progress_interpolation(
     xp: np.ndarray, fp: np.ndarray, j: np.ndarray, first: np.ndarray, last: np.ndarray, x: np.ndarray
 ) -> np.ndarray:
     """The verifier's copy of np.interp's arithmetic at 776dec8 (``_ProfileTable.progress``)."""
-    out = fp[j].copy()
+    out: np.ndarray = fp[j].copy()
     inner = np.flatnonzero((j < last) & (xp[j] != x) & (x >= xp[first]))
     if inner.size:
         k = j[inner]
