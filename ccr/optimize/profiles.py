@@ -32,7 +32,7 @@ from ccr.ir import ControlPlan, Path, PoseSpec, Profile, RobotType, Segment
 from ccr.optimize.jerk import TINY, JerkPiece, duration_of, reachable_within
 from ccr.optimize.limits import Phase, gear_phases, joint_speed_limit, wheel_speed_limit
 from ccr.optimize.optimal import Bounds, optimal_phase
-from ccr.optimize.shaped import Shape, shaped_phase
+from ccr.optimize.shaped import Holds, Shape, shaped_phase
 
 __all__ = [
     "SegmentProfile",
@@ -92,8 +92,9 @@ def _profile_phase(
 ) -> None:
     """Profile one gear phase of ``segment`` by its share ``sub`` of the control string.
 
-    ``hold`` (s) holds the start and end speeds of a shapeless phase where an ``=`` hand-over
-    crosses a curvature jump (:func:`optimal_phase`).
+    ``hold`` (s) holds the start and end speeds where an ``=`` hand-over crosses a curvature
+    jump (:func:`optimal_phase`; a shaped phase holds them in its ramps, and its jumps inside,
+    as :class:`ccr.optimize.shaped.Holds` says).
     """
     speed = segment.speed
     if sub.shapeless:
@@ -106,7 +107,8 @@ def _profile_phase(
     a_phys = phase.accel
     a_norm = min(speed.acceleration, a_phys)
     d_norm = min(speed.deceleration, a_phys)
-    shape, scale, clamped = shaped_phase(sub, phase, speed.max_speed, v0, v1, (a_norm, d_norm, a_phys), jerk)
+    holds = Holds.of(phase, hold)
+    shape, scale, clamped = shaped_phase(sub, phase, speed.max_speed, v0, v1, (a_norm, d_norm, a_phys), jerk, holds)
     acc.clamped = acc.clamped or clamped
     if shape is None:
         acc.scale = 0.0

@@ -17,12 +17,33 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from ccr.defaults import CONTROL_PERIOD
 from ccr.ir import ControlPlan
-from ccr.optimize.jerk import JerkPiece, Track, duration_of, min_transition_time, positions, transition
+from ccr.ir.motion import evaluate_pieces, with_accelerations
+from ccr.optimize.jerk import TINY, JerkPiece, Track, duration_of, min_transition_time, positions, transition
 from ccr.optimize.limits import Phase
 
 #: Rounds of clamping a shaped move's levels to the limit where they are driven.
 _LEVEL_ROUNDS = 30
+
+
+@dataclass(frozen=True, slots=True)
+class Holds:
+    """Where a shaped phase holds its speed for a control period (see ``docs/control-strings.md``,
+    "Curvature jumps"): on both sides of every curvature jump inside it (local s, sorted), and at
+    its start and end for ``t_in`` and ``t_out`` s where an ``=`` hand-over crosses a jump."""
+
+    jumps: tuple[float, ...]
+    t_in: float = 0.0
+    t_out: float = 0.0
+
+    @classmethod
+    def of(cls, phase: Phase, hold: tuple[float, float]) -> Holds | None:
+        """The holds of a phase (None where it has none: the shape is built as without holds)."""
+        jumps = tuple(sorted(c.begin for c in phase.cells if c.begin == c.end and 0.0 < c.begin < phase.length))
+        if not jumps and hold == (0.0, 0.0):
+            return None
+        return cls(jumps, *hold)
 
 
 Interval = tuple[float, float, str]
@@ -70,22 +91,101 @@ class _Ramps:
     t_end: float
     distance: float
     end_speed: float
+    #: The jumps (local s) the ramps do not hold: the windows hold them.
+    free: tuple[float, ...] = ()
 
 
 def _ramps(
-    plan: ControlPlan, u: Sequence[float], v0: float, v1: float, accel: tuple[float, float, float], jerk: float
+    plan: ControlPlan,
+    u: Sequence[float],
+    v0: float,
+    v1: float,
+    accel: tuple[float, float, float],
+    jerk: float,
+    holds: Holds | None = None,
+    length: float = 0.0,
 ) -> _Ramps:
     """The start ramp from v0 to the first level and the end ramp from the last level to the end
-    speed (a standstill, or the hand-over speed), at the normal or (with ``!``) physical bound."""
+    speed (a standstill, or the hand-over speed), at the normal or (with ``!``) physical bound.
+
+    With ``holds`` each ramp also holds its speed for a control period around the curvature
+    jumps it owns and, at an ``=`` hand-over across a jump, the hand-over speed at its outer end
+    (:func:`_held_ramp`); ``length`` is the phase's length (for the end ramp's distances).
+    """
     a_norm, d_norm, a_phys = accel
     a_start = a_phys if plan.start == "hard" else (a_norm if u[0] >= v0 else d_norm)
     end_speed = min(v1, u[-1]) if plan.end == "handover" else 0.0
     d_end = a_phys if plan.end == "hard" else d_norm
+    if holds is not None:
+        top = max(u)
+        n = len(holds.jumps)
+        start, d_start, n_start = _held_ramp(v0, u[0], a_start, jerk, holds.jumps, holds.t_in, top)
+        back = [length - s for s in reversed(holds.jumps)]
+        rev, d_stop, n_end = _held_ramp(end_speed, u[-1], d_end, jerk, back, holds.t_out, top)
+        end = rev[::-1]  # the same jerks in reverse order drive the ramp backwards in time
+        free = holds.jumps[n_start : max(n_start, n - n_end)]
+        return _Ramps(start, end, duration_of(start), duration_of(end), d_start + d_stop, end_speed, free)
     start = transition(v0, u[0], a_start, jerk)
     end = transition(u[-1], end_speed, d_end, jerk)
     t_start, t_end = duration_of(start), duration_of(end)
     distance = t_start * (v0 + u[0]) / 2.0 + t_end * (u[-1] + end_speed) / 2.0
     return _Ramps(start, end, t_start, t_end, distance, end_speed)
+
+
+def _held_ramp(
+    va: float, vb: float, acc: float, jerk: float, marks: Sequence[float], lead: float, top: float
+) -> tuple[list[JerkPiece], float, int]:
+    """A ramp from va to vb that holds one speed for a control period on both sides of every
+    mark (a jump, as a distance from the ramp's outer end, sorted) it owns, and for ``lead`` s at va
+    where it starts (an ``=`` hand-over across a jump); returns its pieces, distance and how
+    many marks it owns (always the first ones).
+
+    A ramp owns the marks within one period's travel at the string's top speed ``top`` of its
+    inner end, so every jump it does not own is at least a period into the windows.  The held
+    speed vh is where the ramp's first transition ends just one period's travel before the
+    first mark (bisection between va and vb; vb if that is not enough): the ramp becomes
+    va -> vh, held, vh -> vb, each change the shortest at ``acc``, and only gets longer.
+    """
+    base = transition(va, vb, acc, jerk)
+    dist = duration_of(base) * (va + vb) / 2.0
+    period = CONTROL_PERIOD
+    lead_on = lead > 0.0 and va > 0.0
+    pieces = base
+    owned: int | None = None
+    # Owning a mark lengthens the ramp, which may bring the next one within reach: repeat.
+    for _ in range(len(marks) + 2):
+        now = sum(1 for m in marks if m < dist + period * top)
+        if now == owned:
+            break
+        owned = now
+        if not owned and not lead_on:
+            return base, dist, 0
+        first = 0.0 if lead_on else marks[0]
+        last = marks[owned - 1] if owned else 0.0
+
+        def short(vh: float) -> float:
+            return min_transition_time(vh - va, acc, jerk) * (va + vh) / 2.0
+
+        vh = vb
+        if short(vb) > first - period * vb:
+            # vh = va + x (vb - va); below the root the first change ends before the hold must
+            # begin (short(vh) < first - T vh), which is the side taken.
+            lo, hi = 0.0, 1.0
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                v = va + mid * (vb - va)
+                lo, hi = (mid, hi) if short(v) < max(0.0, first - period * v) else (lo, mid)
+            vh = va + lo * (vb - va)
+        held_from = short(vh)
+        held_to = max(last + period * vh, lead * va if lead_on else 0.0, held_from)
+        track = Track()
+        track.extend(transition(va, vh, acc, jerk))
+        if vh > 0.0:
+            track.add((held_to - held_from) / vh, 0.0)
+        track.extend(transition(vh, vb, acc, jerk))
+        pieces = track.pieces
+        dist = held_to + min_transition_time(vb - vh, acc, jerk) * (vh + vb) / 2.0
+    return pieces, dist, owned or 0
 
 
 def _covered(n: int, tau: float, ramps: _Ramps) -> tuple[int, int]:
@@ -192,6 +292,7 @@ def _shape(
     v1: float,
     accel: tuple[float, float, float],
     jerk: float,
+    holds: Holds | None = None,
 ) -> Shape | None:
     """The shaped pieces at speed ``scale`` (None if the string does not fit the path).
 
@@ -202,16 +303,39 @@ def _shape(
     """
     a_phys = accel[2]
     u = [scale * x for x in levels]
-    ramps = _ramps(plan, u, v0, v1, accel, jerk)
+    ramps = _ramps(plan, u, v0, v1, accel, jerk, holds, length)
     solved = _solve_tau(plan, u, length, ramps, a_phys, jerk)
     if solved is None:
         return None
     tau, windows = solved
+    pieces = _pieces(ramps, windows, u, a_phys, jerk, {})
+    if ramps.free:
+        pieces = _held_windows(ramps, windows, u, v0, a_phys, jerk, pieces)
+    n = len(plan.intervals)
+    intervals: list[Interval] = [((i - 1) * tau, i * tau, str(kind)) for i, kind in enumerate(plan.intervals, start=1)]
+    t_total = n * tau
+    return Shape(pieces, intervals, windows, ((0.0, ramps.t_start), (t_total - ramps.t_end, t_total)), ramps.end_speed)
+
+
+#: A window's stretches (start, end; s from the window's start) where the speed must be held.
+Cuts = dict[int, list[tuple[float, float]]]
+#: Rounds of placing the windows' holds where the jumps fall (the jumps move with the holds).
+_HOLD_ROUNDS = 40
+#: What a held stretch may still accelerate (m/s^2): rounding only.
+_HOLD_ACCEL = 1e-6
+
+
+def _pieces(
+    ramps: _Ramps, windows: Sequence[_Window], u: Sequence[float], a_phys: float, jerk: float, cuts: Cuts
+) -> list[JerkPiece]:
+    """The shape's pieces: the ramps and every window, those in ``cuts`` with their holds."""
     track = Track()
     track.extend(ramps.start)
-    for w in windows:
+    for i, w in enumerate(windows):
         ua, ub = u[w.first], u[w.last]
-        if w.jump:
+        if i in cuts:
+            track.extend(_held_window(w, ua, ub, a_phys, jerk, cuts[i]))
+        elif w.jump:
             side = (w.length - _dip(ua, a_phys, jerk)) / 2.0
             track.add(side, 0.0)
             track.extend(transition(ua, 0.0, a_phys, jerk))
@@ -222,12 +346,132 @@ def _shape(
         else:
             track.add(w.length, 0.0)
     track.extend(ramps.end)
-    n = len(plan.intervals)
-    intervals: list[Interval] = [((i - 1) * tau, i * tau, str(kind)) for i, kind in enumerate(plan.intervals, start=1)]
-    t_total = n * tau
-    return Shape(
-        track.pieces, intervals, windows, ((0.0, ramps.t_start), (t_total - ramps.t_end, t_total)), ramps.end_speed
-    )
+    return track.pieces
+
+
+class _Unheld(Exception):
+    """A window cannot hold its speed where a jump needs it (too short for the change around it)."""
+
+
+def _held_window(
+    w: _Window, ua: float, ub: float, a_phys: float, jerk: float, cuts: Sequence[tuple[float, float]]
+) -> list[JerkPiece]:
+    """One window's pieces with the speed held on ``cuts`` (times from the window's start).
+
+    Each keeps the window's length and distance, so nothing outside it moves: a change of speed
+    held in its middle pauses at the speed that keeps the distance (a weighted mean of its ends);
+    one held at an end holds both ends for as long and changes in between; a dip moves within
+    its window off the holds (its sides hold one speed, so where it lies changes no distance).
+    """
+    length = w.length
+    c0 = max(0.0, min(c[0] for c in cuts))
+    c1 = min(length, max(c[1] for c in cuts))
+    if w.jump:
+        dip = _dip(ua, a_phys, jerk)
+        room = length - dip
+        centre = room / 2.0
+
+        def clear(x: float) -> bool:
+            return all(x + dip <= b + 1e-12 or x >= e - 1e-12 for b, e in cuts)
+
+        spots = [x for x in (centre, *(b - dip for b, _ in cuts), *(e for _, e in cuts)) if 0.0 <= x <= room and clear(x)]
+        if not spots:
+            raise _Unheld
+        x = min(spots, key=lambda s: (abs(s - centre), s))
+        return [(x, 0.0), *transition(ua, 0.0, a_phys, jerk), *transition(0.0, ua, a_phys, jerk), (room - x, 0.0)]
+    if abs(ub - ua) <= 0.0:
+        return [(length, 0.0)]
+    need = min_transition_time(ub - ua, a_phys, jerk)
+    if c0 <= TINY or c1 >= length - TINY:
+        if c0 <= TINY and c1 >= length - TINY:
+            raise _Unheld
+        side = c1 if c0 <= TINY else length - c0
+        if length - 2.0 * side < need - 1e-12:
+            raise _Unheld
+        return [(side, 0.0), *transition(ua, ub, a_phys, jerk, length - 2.0 * side), (side, 0.0)]
+    pause, t1, t2 = c1 - c0, c0, length - c1
+    vh = ((pause + t2) * ua + (pause + t1) * ub) / (length + pause)
+    if t1 < min_transition_time(vh - ua, a_phys, jerk) - 1e-12 or t2 < min_transition_time(ub - vh, a_phys, jerk) - 1e-12:
+        raise _Unheld
+    return [*transition(ua, vh, a_phys, jerk, t1), (pause, 0.0), *transition(vh, ub, a_phys, jerk, t2)]
+
+
+def _times_at(pieces: Sequence[JerkPiece], v0: float, marks: Sequence[float]) -> list[float]:
+    """The times (s) the pieces (from v0) pass each of the sorted distances ``marks`` (bisection
+    in the piece that reaches it)."""
+    out: list[float] = []
+    t, s, v, a = 0.0, 0.0, v0, 0.0
+    it = iter(marks)
+    want = next(it, None)
+    for d, j in pieces:
+        s_end = s + v * d + a * d * d / 2.0 + j * d**3 / 6.0
+        while want is not None and want <= s_end:
+            lo, hi = 0.0, d
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if s + v * mid + a * mid * mid / 2.0 + j * mid**3 / 6.0 < want else (lo, mid)
+            out.append(t + 0.5 * (lo + hi))
+            want = next(it, None)
+        t, s, v, a = t + d, s_end, v + a * d + j * d * d / 2.0, a + j * d
+    while want is not None:
+        out.append(t)
+        want = next(it, None)
+    return out
+
+
+def _cuts(windows: Sequence[_Window], times: Sequence[float]) -> Cuts:
+    """Where each window must hold: one control period on both sides of every jump's time (a
+    hair wider, so the converged placement covers the exact times)."""
+    cuts: Cuts = {}
+    margin = 1e-9
+    for t in times:
+        b, e = t - CONTROL_PERIOD - margin, t + CONTROL_PERIOD + margin
+        for i, w in enumerate(windows):
+            if b < w.end and e > w.begin:
+                cuts.setdefault(i, []).append((b - w.begin, e - w.begin))
+    return cuts
+
+
+def _held(pieces: Sequence[JerkPiece], v0: float, times: Sequence[float]) -> bool:
+    """Whether the pieces drive a control period on both sides of each of ``times`` at zero
+    acceleration (exactly: every piece overlapping there has no jerk and starts at rest)."""
+    t = 0.0
+    for d, a, j in with_accelerations(pieces):
+        for tj in times:
+            if t < tj + CONTROL_PERIOD and t + d > tj - CONTROL_PERIOD and (j != 0.0 or abs(a) > _HOLD_ACCEL):
+                return False
+        t += d
+    return True
+
+
+def _held_windows(
+    ramps: _Ramps, windows: Sequence[_Window], u: Sequence[float], v0: float, a_phys: float, jerk: float,
+    unheld: list[JerkPiece],
+) -> list[JerkPiece]:
+    """The shape with the windows holding their speed around the jumps the ramps do not hold.
+
+    Where the jumps fall in time depends on the holds (a held change of speed passes the jump at
+    a different time), so the holds are placed, the times found again and the holds placed again
+    until they settle.  If they do not, or a window is too short to hold, the windows keep their
+    unheld pieces (the jump keeps only its cap).
+    """
+    pieces = unheld
+    placed: Cuts = {}
+    for _ in range(_HOLD_ROUNDS):
+        times = _times_at(pieces, v0, ramps.free)
+        cuts = _cuts(windows, times)
+        if placed and cuts.keys() == placed.keys() and all(
+            abs(x - y) <= 1e-12 for i in cuts for c, d in zip(cuts[i], placed[i], strict=True) for x, y in zip(c, d, strict=True)
+        ) and all(len(cuts[i]) == len(placed[i]) for i in cuts):
+            break
+        placed = cuts
+        try:
+            pieces = _pieces(ramps, windows, u, a_phys, jerk, placed)
+        except _Unheld:
+            return unheld
+    if _held(pieces, v0, _times_at(pieces, v0, ramps.free)):
+        return pieces
+    return unheld
 
 
 def _consistent(plan: ControlPlan, levels: list[float]) -> list[float]:
@@ -282,6 +526,7 @@ def _local_levels(
     v1: float,
     accel: tuple[float, float, float],
     jerk: float,
+    holds: Holds | None = None,
 ) -> tuple[Shape, list[float]] | None:
     """Levels clamped by the limit where each one is driven (None if they do not settle).
 
@@ -292,7 +537,7 @@ def _local_levels(
     """
     levels = _consistent(plan, [min(w, phase.highest) for w in wanted])
     for _ in range(_LEVEL_ROUNDS):
-        shape = _shape(plan, phase.length, levels, 1.0, v0, v1, accel, jerk)
+        shape = _shape(plan, phase.length, levels, 1.0, v0, v1, accel, jerk, holds)
         if shape is None:
             return None
         caps = _caps(shape, _driven(shape, levels), phase, v0, len(plan.intervals))
@@ -323,6 +568,7 @@ def shaped_phase(
     v1: float,
     accel: tuple[float, float, float],
     jerk: float,
+    holds: Holds | None = None,
 ) -> tuple[Shape | None, float, bool]:
     """Shape the phase by its plan; returns (shape, scale, whether levels were clamped).
 
@@ -334,7 +580,7 @@ def shaped_phase(
     """
     wanted = list(plan.speeds(max_speed))
     shaped = len(set(wanted)) > 1
-    local = _local_levels(plan, phase, wanted, v0, v1, accel, jerk)
+    local = _local_levels(plan, phase, wanted, v0, v1, accel, jerk, holds)
     if local is not None:
         settled, settled_levels = local
         clamped = shaped and any(u < w * (1.0 - 1e-9) for u, w in zip(settled_levels, wanted, strict=True))
@@ -342,14 +588,14 @@ def shaped_phase(
     top = phase.top
     levels = [min(w, top) for w in wanted]
     clamped = shaped and any(w > top * (1.0 + 1e-9) for w in wanted)
-    shape = _shape(plan, phase.length, levels, 1.0, v0, v1, accel, jerk)
+    shape = _shape(plan, phase.length, levels, 1.0, v0, v1, accel, jerk, holds)
     if shape is not None:
         return shape, 1.0, clamped
     lo, hi = 0.0, 1.0
     best: Shape | None = None
     for _ in range(48):
         mid = 0.5 * (lo + hi)
-        trial = _shape(plan, phase.length, levels, mid, v0, v1, accel, jerk)
+        trial = _shape(plan, phase.length, levels, mid, v0, v1, accel, jerk, holds)
         if trial is None:
             hi = mid
         else:
