@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from ccr.defaults import CONTROL_PERIOD
 from ccr.ir import ControlPlan
-from ccr.ir.motion import evaluate_pieces, with_accelerations
+from ccr.ir.motion import with_accelerations
 from ccr.optimize.jerk import TINY, JerkPiece, Track, duration_of, min_transition_time, positions, transition
 from ccr.optimize.limits import Phase
 
@@ -310,7 +310,10 @@ def _shape(
     tau, windows = solved
     pieces = _pieces(ramps, windows, u, a_phys, jerk, {})
     if ramps.free:
-        pieces = _held_windows(ramps, windows, u, v0, a_phys, jerk, pieces)
+        held = _held_windows(ramps, windows, u, v0, a_phys, jerk, pieces)
+        if held is None:
+            return None  # the string does not fit with its holds at these levels
+        pieces = held
     n = len(plan.intervals)
     intervals: list[Interval] = [((i - 1) * tau, i * tau, str(kind)) for i, kind in enumerate(plan.intervals, start=1)]
     t_total = n * tau
@@ -349,7 +352,7 @@ def _pieces(
     return track.pieces
 
 
-class _Unheld(Exception):
+class _UnheldError(Exception):
     """A window cannot hold its speed where a jump needs it (too short for the change around it)."""
 
 
@@ -374,9 +377,10 @@ def _held_window(
         def clear(x: float) -> bool:
             return all(x + dip <= b + 1e-12 or x >= e - 1e-12 for b, e in cuts)
 
-        spots = [x for x in (centre, *(b - dip for b, _ in cuts), *(e for _, e in cuts)) if 0.0 <= x <= room and clear(x)]
+        candidates = (centre, *(b - dip for b, _ in cuts), *(e for _, e in cuts))
+        spots = [x for x in candidates if 0.0 <= x <= room and clear(x)]
         if not spots:
-            raise _Unheld
+            raise _UnheldError
         x = min(spots, key=lambda s: (abs(s - centre), s))
         return [(x, 0.0), *transition(ua, 0.0, a_phys, jerk), *transition(0.0, ua, a_phys, jerk), (room - x, 0.0)]
     if abs(ub - ua) <= 0.0:
@@ -384,15 +388,16 @@ def _held_window(
     need = min_transition_time(ub - ua, a_phys, jerk)
     if c0 <= TINY or c1 >= length - TINY:
         if c0 <= TINY and c1 >= length - TINY:
-            raise _Unheld
+            raise _UnheldError
         side = c1 if c0 <= TINY else length - c0
         if length - 2.0 * side < need - 1e-12:
-            raise _Unheld
+            raise _UnheldError
         return [(side, 0.0), *transition(ua, ub, a_phys, jerk, length - 2.0 * side), (side, 0.0)]
     pause, t1, t2 = c1 - c0, c0, length - c1
     vh = ((pause + t2) * ua + (pause + t1) * ub) / (length + pause)
-    if t1 < min_transition_time(vh - ua, a_phys, jerk) - 1e-12 or t2 < min_transition_time(ub - vh, a_phys, jerk) - 1e-12:
-        raise _Unheld
+    short = min_transition_time(vh - ua, a_phys, jerk), min_transition_time(ub - vh, a_phys, jerk)
+    if t1 < short[0] - 1e-12 or t2 < short[1] - 1e-12:
+        raise _UnheldError
     return [*transition(ua, vh, a_phys, jerk, t1), (pause, 0.0), *transition(vh, ub, a_phys, jerk, t2)]
 
 
@@ -432,7 +437,18 @@ def _cuts(windows: Sequence[_Window], times: Sequence[float]) -> Cuts:
     return cuts
 
 
-def _held(pieces: Sequence[JerkPiece], v0: float, times: Sequence[float]) -> bool:
+def _settled(cuts: Cuts, placed: Cuts) -> bool:
+    """Whether the holds found at the jumps' times are where they were placed (to 1e-12 s)."""
+    if cuts.keys() != placed.keys() or any(len(cuts[i]) != len(placed[i]) for i in cuts):
+        return False
+    return all(
+        abs(c[0] - d[0]) <= 1e-12 and abs(c[1] - d[1]) <= 1e-12
+        for i in cuts
+        for c, d in zip(cuts[i], placed[i], strict=True)
+    )
+
+
+def _held(pieces: Sequence[JerkPiece], times: Sequence[float]) -> bool:
     """Whether the pieces drive a control period on both sides of each of ``times`` at zero
     acceleration (exactly: every piece overlapping there has no jerk and starts at rest)."""
     t = 0.0
@@ -447,31 +463,28 @@ def _held(pieces: Sequence[JerkPiece], v0: float, times: Sequence[float]) -> boo
 def _held_windows(
     ramps: _Ramps, windows: Sequence[_Window], u: Sequence[float], v0: float, a_phys: float, jerk: float,
     unheld: list[JerkPiece],
-) -> list[JerkPiece]:
+) -> list[JerkPiece] | None:
     """The shape with the windows holding their speed around the jumps the ramps do not hold.
 
     Where the jumps fall in time depends on the holds (a held change of speed passes the jump at
     a different time), so the holds are placed, the times found again and the holds placed again
-    until they settle.  If they do not, or a window is too short to hold, the windows keep their
-    unheld pieces (the jump keeps only its cap).
+    until they settle.  None if they do not, or a window is too short to hold (a dip that fills
+    its window, a change of speed that needs all of it): the string does not fit with its holds
+    at these levels, and :func:`shaped_phase` lowers them as for a string too long for its path.
     """
     pieces = unheld
     placed: Cuts = {}
     for _ in range(_HOLD_ROUNDS):
         times = _times_at(pieces, v0, ramps.free)
         cuts = _cuts(windows, times)
-        if placed and cuts.keys() == placed.keys() and all(
-            abs(x - y) <= 1e-12 for i in cuts for c, d in zip(cuts[i], placed[i], strict=True) for x, y in zip(c, d, strict=True)
-        ) and all(len(cuts[i]) == len(placed[i]) for i in cuts):
+        if placed and _settled(cuts, placed):
             break
         placed = cuts
         try:
             pieces = _pieces(ramps, windows, u, a_phys, jerk, placed)
-        except _Unheld:
-            return unheld
-    if _held(pieces, v0, _times_at(pieces, v0, ramps.free)):
-        return pieces
-    return unheld
+        except _UnheldError:
+            return None
+    return pieces if _held(pieces, _times_at(pieces, v0, ramps.free)) else None
 
 
 def _consistent(plan: ControlPlan, levels: list[float]) -> list[float]:

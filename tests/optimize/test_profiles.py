@@ -222,6 +222,79 @@ def test_a_curvature_jump_asks_a_wheel_at_most_one_period_of_acceleration(rtype:
         assert _jump_load(rtype, k0, k1, v_at, _period_accels(prof, t_at)) <= 1.0 + REL
 
 
+#: Shaped strings for the jump properties: each changes speed between its ends, some dip.
+_JUMP_SHAPES = st.text(alphabet="+-_!", min_size=1, max_size=10).filter(lambda c: any(ch in "+-" for ch in c))
+
+
+@PROPS
+@given(st.sampled_from([EV3, HUMAN]), st.data())
+def test_a_curvature_jump_in_a_shaped_move_asks_a_wheel_at_most_one_period(rtype: RobotType, data: st.DataObject) -> None:
+    """The same for moves shaped by a control string: the ramps and the string's intervals hold
+    the speed a control period on both sides of every jump (before, a rise, a ramp or a dip could
+    pass a jump at its cap while accelerating: up to 1.56x on the old planner)."""
+    path = data.draw(paths(rtype, jumps=True, cusps=False))
+    speed = data.draw(speeds(rtype))
+    control = data.draw(_JUMP_SHAPES)
+    res = profile_segment(_segment(control, speed), path, rtype)
+    prof = res.profile
+    _check_limits(path, prof, rtype)
+    edges = np.cumsum([p.length for p in path.pieces])
+    for i in range(1, len(path.pieces)):
+        k0, k1 = path.pieces[i - 1].k_end, path.pieces[i].k_start
+        if abs(k1 - k0) <= 1e-9:
+            continue
+        t_at = _exact_time(prof, float(edges[i - 1]))
+        v_at = float(_exact_speed(prof, np.array([t_at]))[0])
+        assert _jump_load(rtype, k0, k1, v_at, _period_accels(prof, t_at)) <= 1.0 + REL
+
+
+@pytest.mark.parametrize(
+    ("control", "pieces", "fraction"),
+    [
+        # Cases the old planner passed at 1.47x and 1.56x (a dip and a ramp across the jump).
+        ("!!!!!-!+-", [(1.039, -1.58), (1.175, -0.58)], 1.0),
+        ("++!!_!!!", [(0.414, -0.07), (0.324, 0.0), (1.474, 1.17)], 1.0),
+        # A rise across the jump, and a dip that fills its interval (held by slowing the string).
+        ("_+-!++", [(0.91, 0.0), (0.227, -2.49), (1.202, 1.48)], 1.0),
+        ("_-_!!!__", [(0.687, -1.04), (0.674, 0.0)], 1.0),
+    ],
+)
+@pytest.mark.parametrize("accel", [0.3, 0.6, 1.0])
+def test_shaped_moves_hold_at_the_jumps_that_overloaded_a_wheel(
+    control: str, pieces: list[tuple[float, float]], fraction: float, accel: float
+) -> None:
+    """Fixed cases of the property above; the string keeps its equal intervals and its levels."""
+    path = Path(Pose(0, 0, 0), tuple(PathPiece(1, length, k, k) for length, k in pieces))
+    speed = SpeedSettings(fraction * EV3.max_speed, accel * EV3.max_acceleration, accel * EV3.max_acceleration)
+    res = profile_segment(_segment(control, speed), path, EV3)
+    prof = res.profile
+    _check_limits(path, prof, EV3)
+    spans = np.array([t1 - t0 for t0, t1, _ in res.intervals])
+    assert np.allclose(spans, prof.duration / len(control), atol=1e-9)
+    for i in range(1, len(pieces)):
+        t_at = _exact_time(prof, sum(length for length, _ in pieces[:i]))
+        v_at = float(_exact_speed(prof, np.array([t_at]))[0])
+        assert _jump_load(EV3, pieces[i - 1][1], pieces[i][1], v_at, _period_accels(prof, t_at)) <= 1.0 + REL
+
+
+@pytest.mark.parametrize("rtype", [EV3, HUMAN], ids=["ev3", "human"])
+@pytest.mark.parametrize("controls", [("=+=", "=-="), ("+_=", "=_-"), ("=!+=", "=+-!")], ids=["rise-fall", "hold", "dips"])
+def test_a_shaped_equals_joint_across_a_jump_asks_a_wheel_at_most_one_period(
+    rtype: RobotType, controls: tuple[str, str]
+) -> None:
+    """An ``=`` hand-over between shaped moves across a jump: the end ramp before and the start
+    ramp after hold the hand-over speed for a control period (before, shaped moves did not)."""
+    pieces = [(1.5, 0.0), (1.5, 1.5)]
+    paths_ = [Path(Pose(0, 0, 0), (PathPiece(1, length, k, k),)) for length, k in pieces]
+    speed = SpeedSettings(rtype.max_speed, rtype.max_acceleration, rtype.max_acceleration)
+    segs = [_segment(c, speed, i) for i, c in enumerate(controls)]
+    profs, _ = profile_chain(segs, paths_, rtype, [False] * len(segs))
+    before, after = profs
+    assert before.end_speed > 0.0
+    accels = np.concatenate([_period_accels(before, before.duration), _period_accels(after, 0.0)])
+    assert _jump_load(rtype, pieces[0][1], pieces[1][1], before.end_speed, accels) <= 1.0 + REL
+
+
 @pytest.mark.parametrize("rtype", [EV3, HUMAN], ids=["ev3", "human"])
 @pytest.mark.parametrize(
     "pieces",
