@@ -191,6 +191,24 @@ class _HoldSource:
         return (max(0.0, self.at - d), min(length, self.at + d), self.speed)
 
 
+def _near_standstill(src: _HoldSource, env: FloatArray, grid: FloatArray, length: float) -> float:
+    """The fastest speed v at or below a jump's hold speed whose stretch (one period's travel at
+    v on both sides) the envelope allows throughout (bisection; 0 if none).
+
+    Lowering a hold to the envelope's minimum over its stretch drops it where the stretch reaches
+    a phase end at rest (the envelope is 0 there); a slower hold has a shorter stretch, which
+    stays clear of the standstill for every jump strictly inside the phase.
+    """
+    lo, hi = 0.0, src.speed
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        b, e, _ = _HoldSource(src.at, 0, src.period, mid).stretch(length)
+        inside = (grid >= b - 1e-12) & (grid <= e + 1e-12)
+        ok = b > 0.0 and e < length and (not inside.any() or float(np.min(env[inside])) >= mid)
+        lo, hi = (mid, hi) if ok else (lo, mid)
+    return lo
+
+
 def _holds(curve: LimitCurve, v0: float, v1: float, hold: tuple[float, float]) -> list[_HoldSource]:
     """What asks a phase for stretches of constant speed: every curvature jump inside it (at its
     cap at first; :meth:`_Planner.held` lowers it to the speed it is driven at), and the held
@@ -308,8 +326,14 @@ class _Planner:
                 low = float(np.min(env[inside])) if inside.any() else src.speed
                 if low < src.speed * (1.0 - 1e-9):
                     changed = True
-                    if src.side != 0 or low < _HOLD_MIN_SPEED:
-                        continue  # the end speed itself cannot be held, or a standstill
+                    if src.side != 0:
+                        continue  # the end speed itself cannot be held
+                    if low < _HOLD_MIN_SPEED:
+                        # The stretch reaches a standstill at a phase end: hold at the fastest
+                        # speed whose (shorter) stretch the envelope allows throughout instead.
+                        low = _near_standstill(src, env, self.curve.grid, base.length)
+                        if low < _HOLD_MIN_SPEED:
+                            continue
                     src.speed = low
                 kept.append(src)
             live = kept

@@ -278,6 +278,28 @@ def test_shaped_moves_hold_at_the_jumps_that_overloaded_a_wheel(
 
 
 @pytest.mark.parametrize("rtype", [EV3, HUMAN], ids=["ev3", "human"])
+@pytest.mark.parametrize("control", [None, "+-", "!+_-!"], ids=["unshaped", "shaped", "hard"])
+@pytest.mark.parametrize("lead", [0.0005, 0.0022, 0.01, 0.03])
+@pytest.mark.parametrize("at_end", [False, True], ids=["after-start", "before-stop"])
+def test_a_jump_near_a_standstill_is_held_too(rtype: RobotType, control: str | None, lead: float, at_end: bool) -> None:
+    """A jump within one hold's travel of a standstill (a phase's start or end at rest) is held
+    at a lower speed, whose shorter stretch clears the standstill (before, the hold was dropped
+    and the jump kept only its cap: up to 1.81x on the old planner)."""
+    k = rtype.max_curvature
+    pieces = [PathPiece(1, lead, 0.0, 0.0), PathPiece(1, 1.0, k, k)]
+    if at_end:
+        pieces.reverse()
+    path = Path(Pose(0, 0, 0), tuple(pieces))
+    speed = SpeedSettings(rtype.max_speed, rtype.max_acceleration, rtype.max_acceleration)
+    prof = profile_segment(_segment(control, speed), path, rtype).profile
+    _check_limits(path, prof, rtype)
+    t_at = _exact_time(prof, pieces[0].length)
+    v_at = float(_exact_speed(prof, np.array([t_at]))[0])
+    assert v_at > 0.0
+    assert _jump_load(rtype, pieces[0].k_end, pieces[1].k_start, v_at, _period_accels(prof, t_at)) <= 1.0 + REL
+
+
+@pytest.mark.parametrize("rtype", [EV3, HUMAN], ids=["ev3", "human"])
 @pytest.mark.parametrize("controls", [("=+=", "=-="), ("+_=", "=_-"), ("=!+=", "=+-!")], ids=["rise-fall", "hold", "dips"])
 def test_a_shaped_equals_joint_across_a_jump_asks_a_wheel_at_most_one_period(
     rtype: RobotType, controls: tuple[str, str]
