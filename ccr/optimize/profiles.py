@@ -113,7 +113,8 @@ def _profile_phase(
     if shape is None:
         acc.scale = 0.0
         a_start = a_phys if sub.start == "hard" else a_norm
-        acc.add_phase(optimal_phase(phase, speed.max_speed, v0, v1, Bounds(a_start, a_norm, d_norm, d_norm, jerk))[0])
+        bounds = Bounds(a_start, a_norm, d_norm, d_norm, jerk)
+        acc.add_phase(optimal_phase(phase, speed.max_speed, v0, v1, bounds, hold)[0])
         return
     acc.scale = min(acc.scale, scale)
     acc.add_phase(shape.pieces, shape)

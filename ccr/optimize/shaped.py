@@ -8,6 +8,12 @@ and each character's change of speed fills what the ramps leave of its interval 
 the same symmetric jerk-limited speed transitions that Ruckig produces, with the interval
 length solved so that the move covers its path exactly (:func:`_solve_tau`) and each level
 clamped by the limit where it is driven (:func:`_local_levels`).
+
+Where curvature jumps while the robot moves, the speed is held for a control period on both
+sides (:class:`Holds`; the reason is in :mod:`ccr.optimize.optimal`, "Holds"): a ramp pauses at
+the speed it passes the jump with (:func:`_held_ramp`, which lengthens it), and a window pauses
+without changing its length or its distance (:func:`_held_window`), so the intervals stay equal
+and every level stays where the string puts it.
 """
 
 from __future__ import annotations
