@@ -392,10 +392,12 @@ def _held_window(
     if abs(ub - ua) <= 0.0:
         return [(length, 0.0)]
     need = min_transition_time(ub - ua, a_phys, jerk)
-    if c0 <= TINY or c1 >= length - TINY:
-        if c0 <= TINY and c1 >= length - TINY:
-            raise _UnheldError
-        side = c1 if c0 <= TINY else length - c0
+    at_start = [e for b, e in cuts if b <= TINY]
+    at_end = [b for b, e in cuts if e >= length - TINY]
+    if at_start or at_end:
+        if len(at_start) + len(at_end) < len(cuts):
+            raise _UnheldError  # a hold at an end and one inside: not both in one change
+        side = max(max(at_start, default=0.0), length - min(at_end, default=length))
         if length - 2.0 * side < need - 1e-12:
             raise _UnheldError
         return [(side, 0.0), *transition(ua, ub, a_phys, jerk, length - 2.0 * side), (side, 0.0)]
