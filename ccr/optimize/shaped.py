@@ -320,6 +320,8 @@ def _shape(
         if held is None:
             return None  # the string does not fit with its holds at these levels
         pieces = held
+    if holds is not None and holds.jumps and not _held(pieces, _times_at(pieces, v0, holds.jumps)):
+        return None  # a ramp's hold missed its jump (a ramp down from a carried speed): as above
     n = len(plan.intervals)
     intervals: list[Interval] = [((i - 1) * tau, i * tau, str(kind)) for i, kind in enumerate(plan.intervals, start=1)]
     t_total = n * tau
