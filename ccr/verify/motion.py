@@ -477,13 +477,182 @@ def tabulate_progress(
     """``[p.tabulation()[:2] for p in profiles]`` concatenated (times, progress) and the number
     of samples of each, equal bit for bit, without a Python call per profile.
 
-    The arithmetic is :class:`ccr.ir.motion.ProfileTables`' (one implementation for the schedule,
-    the limits check and the geometry); ``out``: where to write the times and progress (arrays
-    of the total size: a fleet's table, :meth:`MotionFleet.build`), else new arrays.
+    The numbers are :class:`ccr.ir.motion.ProfileTables`' (``tests/verify/test_motion.py`` holds
+    both to ``Profile.tabulation``), computed the way a geometry check of hundreds of robots can
+    afford: building the motions of 300 robots tabulates 39 M samples, and ``ProfileTables``
+    finds each sample's piece by comparing it with every knot of its chunk and gathers the cubic's
+    coefficients from 2-D tables, then computes and discards the speeds: that was a third of the
+    whole check.  Here the piece boundaries are found once per knot (a sample index, corrected on
+    the grid's exact times), a running count turns them into each sample's piece, the
+    coefficients are 1-D gathers, and ``u ** 3`` (a libm ``pow`` per sample) is taken only under a
+    jerk (``u >= 0`` is finite, so with a zero jerk the term is that zero, as the product gives it).
+    The cubic, the grid and the clean-up are the same operations in the same order.  Profiles
+    whose knots are not in order (which no plan has) are left to ``ProfileTables``.
+
+    ``out``: where to write the times and progress (arrays of the total size: a fleet's table,
+    :meth:`MotionFleet.build`), else new arrays.
     """
-    tables = ProfileTables(profiles, speeds=False)
-    if out is None:
-        return tables.t, tables.s, tables.size
-    out[0][:] = tables.t
-    out[1][:] = tables.s
-    return out[0], out[1], tables.size
+    duration, count = _counts(profiles)
+    total = int(count.sum())
+    t_out, s_out = (np.empty(total), np.empty(total)) if out is None else out
+    if not profiles:
+        return t_out, s_out, count
+    n_pieces, tk, sk, vk, ak, jk = _knot_table(profiles)
+    real = np.arange(tk.shape[1] - 1)[None, :] < n_pieces[:, None]
+    if not bool(np.all(~real | (tk[:, 1:] >= tk[:, :-1]))):
+        # Knots out of order (a negative or NaN duration): the general piece search.
+        tables = ProfileTables(profiles, speeds=False)
+        t_out[:] = tables.t
+        s_out[:] = tables.s
+        return t_out, s_out, tables.size
+    knots = _Knots(n_pieces, tk.ravel(), sk.ravel(), vk.ravel(), ak.ravel(), jk.ravel(), tk.shape[1])
+    step = duration / (count - 1).astype(np.float64)  # as ProfileTables (and _grid_step)
+    length = np.array([p.length for p in profiles], dtype=np.float64)
+    start = np.cumsum(count) - count
+    a = 0
+    while a < len(profiles):
+        # Chunks of about _CHUNK samples keep the intermediates small (a table is megabytes).
+        b = max(a + 1, int(np.searchsorted(start, start[a] + _CHUNK, side="left")))
+        lo, hi = int(start[a]), int(start[b - 1] + count[b - 1])
+        _tabulate_chunk(
+            knots, a, b, count[a:b], step[a:b], duration[a:b], length[a:b], t_out[lo:hi], s_out[lo:hi]
+        )
+        a = b
+    return t_out, s_out, count
+
+
+#: Samples :func:`tabulate_progress` tabulates at once.
+_CHUNK = 1 << 17
+
+
+class _Knots(NamedTuple):
+    """``_knot_table`` flattened: row ``profile * width + piece``."""
+
+    n_pieces: npt.NDArray[np.intp]
+    tk: FloatArray
+    sk: FloatArray
+    vk: FloatArray
+    ak: FloatArray
+    jk: FloatArray
+    width: int
+
+
+def _grid_at(
+    j: npt.NDArray[np.intp], count: npt.NDArray[np.intp], step: FloatArray, duration: FloatArray
+) -> FloatArray:
+    """Sample ``j`` of ``np.linspace(0, duration, count)`` as ``ProfileTables`` computes it
+    (elementwise; ``j`` in ``0..count - 1``)."""
+    k = j.astype(np.float64)
+    flat = step == 0.0
+    t: FloatArray = np.where(flat, k / (count - 1) * duration, k * step) + 0.0
+    return np.where(j == count - 1, duration, t)
+
+
+def _tabulate_chunk(
+    knots: _Knots,
+    a: int,
+    b: int,
+    count: npt.NDArray[np.intp],
+    step: FloatArray,
+    duration: FloatArray,
+    length: FloatArray,
+    t: FloatArray,
+    s_out: FloatArray,
+) -> None:
+    """The tables of profiles ``a:b`` (their counts, steps, durations and lengths given) into
+    ``t`` and ``s_out``."""
+    n = b - a
+    m = t.shape[0]
+    first = np.cumsum(count) - count
+    last = first + count - 1
+    group = np.repeat(np.arange(n, dtype=np.intp), count)
+    k = (np.arange(m, dtype=np.intp) - first[group]).astype(np.float64)  # index in its table
+    flat = step == 0.0
+    np.multiply(k, step[group], out=t)
+    if flat.any():
+        rows = flat[group]
+        t[rows] = k[rows] / (count[group[rows]] - 1) * duration[group[rows]]
+    t += 0.0
+    t[last] = duration
+    # The piece of each sample: evaluate_pieces' searchsorted(tk, t, "right") - 1 clipped to the
+    # pieces, i.e. the number of inner knots (1 .. pieces - 1) at or before it.  Inner knot i of
+    # a profile is passed by its samples from the first whose time reaches it: that index,
+    # guessed from the step and corrected on the grid's own times, marks where the count rises.
+    width = knots.width
+    n_pieces = knots.n_pieces[a:b]
+    marks = np.zeros(m + 1, dtype=np.intp)
+    for i in range(1, width - 1):
+        g = np.flatnonzero(n_pieces > i)
+        if g.size == 0:
+            break
+        at = knots.tk[(a + g) * width + i]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            guess = np.nan_to_num(np.ceil(at / step[g]), nan=0.0, posinf=0.0, neginf=0.0)
+        j = np.clip(guess, 0.0, count[g].astype(np.float64)).astype(np.intp)
+        while True:
+            down = (j > 0) & (_grid_at(np.maximum(j - 1, 0), count[g], step[g], duration[g]) >= at)
+            up = (j < count[g]) & (_grid_at(np.minimum(j, count[g] - 1), count[g], step[g], duration[g]) < at)
+            if not (down.any() or up.any()):
+                break
+            j = j - down + up
+        inside = j < count[g]  # a knot past every sample changes no sample's piece
+        np.add.at(marks, first[g[inside]] + j[inside], 1)
+    passed = np.cumsum(marks[:m])
+    idx = passed - (passed[first] - marks[first])[group]
+    row = (a + group) * width + idx
+    u = t - knots.tk[row]
+    jt = knots.jk[row]
+    cube = np.zeros(m)
+    jerky = np.flatnonzero(jt != 0.0)
+    cube[jerky] = u[jerky] ** 3
+    s = knots.sk[row] + knots.vk[row] * u + knots.ak[row] * u * u / 2.0 + jt * cube / 6.0
+    # ProfileTables' clean-up: clamp at 0, a running maximum in the tables whose progress ever
+    # falls (where it never does, the running maximum changes nothing), clamp at the length, the
+    # last sample the length exactly.
+    s = np.maximum(s, 0.0)
+    falls = np.flatnonzero(s[1:] < s[:-1])
+    falls = falls[group[falls] == group[falls + 1]]
+    for p in np.unique(group[falls]).tolist():
+        lo, hi = int(first[p]), int(last[p]) + 1
+        s[lo:hi] = np.maximum.accumulate(s[lo:hi])
+    np.minimum(s, length[group], out=s_out)
+    s_out[last] = length
+
+
+def _knot_table(
+    profiles: list[Profile],
+) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The piece counts and ``_knots`` of every profile, one row each (padded with zeros): the
+    recurrence of ``ccr.ir.motion._knots_list`` one piece index at a time over every profile
+    that has that piece, the same operations in the same order (``d ** 3`` in Python, as there)."""
+    n_prof = len(profiles)
+    n_pieces = np.array([len(p.pieces) for p in profiles], dtype=np.intp)
+    width = int(n_pieces.max()) + 1
+    flat = [piece for p in profiles for piece in p.pieces]
+    piece_d = np.zeros((n_prof, width))
+    piece_a = np.zeros((n_prof, width))
+    piece_j = np.zeros((n_prof, width))
+    piece_d3 = np.zeros((n_prof, width))
+    rows = np.repeat(np.arange(n_prof), n_pieces)
+    cols = np.arange(rows.size) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces)
+    if flat:
+        piece_d[rows, cols] = [d for d, _, _ in flat]
+        piece_a[rows, cols] = [a for _, a, _ in flat]
+        piece_j[rows, cols] = [j for _, _, j in flat]
+        piece_d3[rows, cols] = [d**3 for d, _, _ in flat]
+    tk = np.zeros((n_prof, width))
+    sk = np.zeros((n_prof, width))
+    vk = np.zeros((n_prof, width))
+    ak = np.zeros((n_prof, width))
+    jk = np.zeros((n_prof, width))
+    vk[:, 0] = [p.v0 for p in profiles]
+    for i in range(width - 1):
+        on = np.flatnonzero(n_pieces > i)
+        d, a0, j, d3 = piece_d[on, i], piece_a[on, i], piece_j[on, i], piece_d3[on, i]
+        ak[on, i] = a0
+        jk[on, i] = j
+        tk[on, i + 1] = tk[on, i] + d
+        sk[on, i + 1] = sk[on, i] + vk[on, i] * d + a0 * d * d / 2.0 + j * d3 / 6.0
+        vk[on, i + 1] = vk[on, i] + a0 * d + j * d * d / 2.0
+        ak[on, i + 1] = a0 + j * d
+    return n_pieces, tk, sk, vk, ak, jk
