@@ -146,6 +146,80 @@ def test_tabulating_many_profiles_at_once_equals_each_tabulation(profs: list[Pro
     assert np.array_equal(_bits(s), _bits(np.concatenate([np.zeros(0)] + [ss for _, ss, *_ in tables])))
 
 
+# Jerk-limited profiles as the planner builds them (many pieces, jerks of both signs, pieces
+# far shorter than the 5 ms step, stops and hand-overs), and pieces that leave the pieces'
+# progress falling (the running maximum) or standing still.
+shaped_profiles = st.builds(
+    Profile.from_jerks,
+    st.lists(
+        st.tuples(st.one_of(st.just(0.0), st.floats(1e-7, 0.004), st.floats(0.004, 3.0)), st.floats(-3.0, 3.0)),
+        max_size=12,
+    ),
+    st.one_of(st.just(0.0), st.floats(0.0, 1.0)),
+    st.floats(0.0, 4.0),
+)
+
+# Pieces lasting whole 5 ms steps put knots exactly on grid times, where the sample belongs to
+# the later piece (evaluated at u = 0; the earlier one at its end differs in the last bits).
+on_grid_profiles = st.builds(
+    Profile,
+    st.builds(
+        tuple,
+        st.lists(
+            st.tuples(st.integers(0, 80).map(lambda k: k * 0.005), st.floats(-1.0, 1.0), st.floats(-5.0, 5.0)),
+            min_size=1,
+            max_size=6,
+        ),
+    ),
+    st.floats(0.0, 1.0),
+    st.just(10.0),
+)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.lists(st.one_of(profiles, shaped_profiles, on_grid_profiles), min_size=1, max_size=8),
+    st.sampled_from([3, 200, 1 << 17]),
+)
+def test_the_fast_tabulation_is_profile_tables_bit_for_bit(profs: list[Profile], chunk: int) -> None:
+    # tabulate_progress finds each sample's piece from the knots' sample indices, chunk by chunk
+    # (a chunk of 3 samples holds one profile, 200 cuts between profiles): every time and every
+    # progress must be ProfileTables' (and so each Profile.tabulation's), written into ``out``.
+    import ccr.verify.motion as motion_module
+    from ccr.ir.motion import ProfileTables
+
+    kept = motion_module._CHUNK
+    motion_module._CHUNK = chunk
+    try:
+        tables = ProfileTables(profs, speeds=False)
+        out = (np.full(tables.t.size, np.nan), np.full(tables.t.size, np.nan))
+        t, s, count = tabulate_progress(profs, out)
+    finally:
+        motion_module._CHUNK = kept
+    assert t is out[0] and s is out[1]
+    assert count.tolist() == tables.size.tolist()
+    assert np.array_equal(_bits(t), _bits(tables.t))
+    assert np.array_equal(_bits(s), _bits(tables.s))
+    for i, p in enumerate(profs[:3]):
+        tt, ss, _, _ = p.tabulation()
+        a = int(tables.first[i])
+        assert np.array_equal(_bits(s[a : a + tt.size]), _bits(ss))
+
+
+def test_knots_out_of_order_take_the_general_piece_search() -> None:
+    # A negative piece duration (no plan has one) puts a knot before the previous: the fast
+    # piece boundaries assume order, so such profiles must be tabulated as ProfileTables does.
+    from ccr.ir.motion import ProfileTables
+
+    odd = Profile(((0.5, 0.4, 0.0), (-0.2, 0.0, 1.0), (0.6, -0.3, 0.0)), 0.0, 0.3)
+    profs = [Profile(((1.0, 0.2, 0.0),), 0.0, 0.1), odd]
+    t, s, count = tabulate_progress(profs)
+    tables = ProfileTables(profs, speeds=False)
+    assert np.array_equal(_bits(t), _bits(tables.t))
+    assert np.array_equal(_bits(s), _bits(tables.s))
+    assert count.tolist() == tables.size.tolist()
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     st.lists(st.tuples(st.lists(moves, max_size=4), st.booleans()), min_size=1, max_size=4),
