@@ -41,6 +41,8 @@ _EPS = 1e-9
 #: Rounds of 16-section when refining an episode boundary: a sample step / 16**3.
 _REFINE_ROUNDS = 3
 _SECTIONS = 16
+#: The inner points of a bracket's 16-section, as fractions of its width.
+_FRACTIONS = np.linspace(0.0, 1.0, _SECTIONS + 1)[1:-1]
 #: Upper bound on the bisection frontier, so a pathological exact graze stays bounded.
 _MAX_FRONTIER = 200_000
 
@@ -80,23 +82,28 @@ def _refine(
     """
     seen_t: list[FloatArray] = []
     seen_f: list[FloatArray] = []
-    frac = np.linspace(0.0, 1.0, _SECTIONS + 1)[1:-1]
+    if tl.size == 0:
+        return tl, tr, seen_t, seen_f
+    n = tl.size
+    inner = _SECTIONS - 1
+    # Per bracket: its left end, the inner points, its right end (one row each); the state
+    # change is looked for in the inner points, with a last column that always "changes" so that
+    # argmax finds the right end where none does.
+    ext = np.empty((n, _SECTIONS + 1))
+    changed = np.ones((n, _SECTIONS), dtype=bool)
+    base = np.arange(n) * (_SECTIONS + 1)
     for _ in range(_REFINE_ROUNDS):
-        if tl.size == 0:
-            break
-        pts = tl[:, None] + (tr - tl)[:, None] * frac[None, :]
-        vals = yield (pts.ravel(), None)
-        states = (vals < thr).reshape(pts.shape)
-        seen_t.append(pts.ravel())
+        pts = tl[:, None] + (tr - tl)[:, None] * _FRACTIONS[None, :]
+        flat = pts.ravel()
+        vals = yield (flat, None)
+        seen_t.append(flat)
         seen_f.append(vals)
-        changed = states != left_state[:, None]
-        has = changed.any(axis=1)
-        first = np.where(has, changed.argmax(axis=1), len(frac))
-        ext = np.concatenate([tl[:, None], pts, tr[:, None]], axis=1)
-        rows = np.arange(tl.size)
-        new_tr = ext[rows, first + 1]
-        new_tl = ext[rows, first]
-        tl, tr = new_tl, new_tr
+        np.not_equal(vals.reshape(n, inner) < thr, left_state[:, None], out=changed[:, :inner])
+        first = base + changed.argmax(axis=1)
+        ext[:, 0] = tl
+        ext[:, 1:-1] = pts
+        ext[:, -1] = tr
+        tl, tr = ext.ravel()[first], ext.ravel()[first + 1]
     return tl, tr, seen_t, seen_f
 
 
@@ -196,8 +203,9 @@ def search_episodes(t: FloatArray, f: FloatArray, delta: FloatArray, threshold: 
     seen_t = np.concatenate([all_t, ref_t])
     seen_f = np.concatenate([all_f, ref_f])
     out: list[Episode] = []
-    for a, b in zip(t_start, t_end, strict=True):
-        m = (seen_t >= a) & (seen_t <= b) & (seen_f < thr)
+    below = seen_f < thr
+    for a, b in zip(t_start.tolist(), t_end.tolist(), strict=True):
+        m = (seen_t >= a) & (seen_t <= b) & below
         if m.any():
             idx = np.flatnonzero(m)[np.argmin(seen_f[m])]
             out.append(Episode(float(a), float(b), float(seen_f[idx]), float(seen_t[idx])))

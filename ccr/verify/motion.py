@@ -134,11 +134,12 @@ class RobotMotion:
         return self._paths.pose(rows, self._paths.length[rows].copy())
 
     @functools.cached_property
-    def _reach(self) -> tuple[FloatArray, FloatArray, bool]:
-        """Segment end times, their running maximum, and whether the start times are sorted."""
+    def _reach(self) -> tuple[list[float], list[float], bool]:
+        """Segment end times, their running maximum, and whether the start times are sorted
+        (Python floats: a diagnostic looks up a few segments, and numpy scalars cost more)."""
         ends = np.array([ps.t_end for ps in self.plan.segments], dtype=np.float64)
         reach = np.maximum.accumulate(ends) if ends.size else ends
-        return ends, reach, bool(np.all(np.diff(self.t_starts) >= 0.0))
+        return ends.tolist(), reach.tolist(), bool(np.all(np.diff(self.t_starts) >= 0.0))
 
     def segment_at(self, t: float) -> PlannedSegment | None:
         """``RobotPlan.segment_at(t)`` (the last segment with ``t_start <= t <= t_end`` before the
