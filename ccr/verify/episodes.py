@@ -26,12 +26,14 @@ __all__ = [
     "PairTouch",
     "Query",
     "Search",
+    "exact_needed",
     "find_episodes",
     "has_episode",
     "pair_episodes",
     "pair_touch",
     "run_search",
     "search_episodes",
+    "search_threshold",
 ]
 
 #: Contacts shallower than this (m) may be missed between samples; nothing deeper is.
@@ -180,6 +182,11 @@ def _refined_runs(
     return t_start, t_end, ref_t, ref_f
 
 
+def search_threshold(threshold: float) -> float:
+    """The value a search compares distances with: exactly touching is not a contact."""
+    return threshold - _EPS
+
+
 def search_episodes(t: FloatArray, f: FloatArray, delta: FloatArray, threshold: float) -> Search:
     """The episode search of :func:`find_episodes` as a generator that asks for what it needs.
 
@@ -188,7 +195,7 @@ def search_episodes(t: FloatArray, f: FloatArray, delta: FloatArray, threshold: 
     answer all their queries of one round with one vectorised evaluation per robot
     (``ccr.verify.geometry`` does); :func:`run_search` drives one search with two functions.
     """
-    thr = threshold - _EPS
+    thr = search_threshold(threshold)
     extra_t, extra_f, found_any = yield from _hidden_contacts(t, f, delta, thr)
     if not (f < thr).any() and not found_any:
         return []
@@ -313,6 +320,27 @@ _TOUCH_BLOCK = 128
 _GAP_ROUNDING = 1e-6
 
 
+def exact_needed(sep: FloatArray, delta: FloatArray, thr: float) -> tuple[BoolArray, BoolArray]:
+    """Where an episode search needs the exact distance, given the separating-axis gaps ``sep``
+    at the samples (``delta[i]``: the motion bound over sample interval ``i``; ``-inf`` marks an
+    interval the search never examines, between two searches' samples laid end to end), for a
+    search at ``thr`` (its threshold less the slack): the apart samples near the threshold and
+    both ends of the intervals the search between samples could examine.  Returns that and
+    those intervals.
+
+    Elsewhere the gap changes none of the search's decisions (see :class:`PairTouch`): a gap is
+    a lower bound on the distance (up to rounding far below :data:`_GAP_ROUNDING`) and, where it
+    is not positive, the exact distance itself.
+    """
+    apart = sep > 0.0
+    near = 0.5 * (sep[:-1] + sep[1:] - delta) < thr + _GAP_ROUNDING
+    need = apart & (sep < thr + _GAP_ROUNDING)
+    need[:-1] |= near
+    need[1:] |= near
+    need &= apart
+    return need, near
+
+
 class PairTouch:
     """:func:`pair_touch` of two robots on many windows of the same grid, answering from
     separating-axis gaps computed once per block of :data:`_TOUCH_BLOCK` samples, with exact
@@ -373,13 +401,7 @@ class PairTouch:
         if (~apart & (sep < thr)).any():
             return True  # a sample overlapping deeper than the threshold
         delta = self.a.delta[s0:s1] + self.b.delta[s0:s1]
-        # Where the exact distance matters: apart samples near the threshold, and both ends of
-        # the intervals the search between samples could examine.
-        near = 0.5 * (sep[:-1] + sep[1:] - delta) < thr + _GAP_ROUNDING
-        need = apart & (sep < thr + _GAP_ROUNDING)
-        need[:-1] |= near
-        need[1:] |= near
-        need &= apart
+        need, near = exact_needed(sep, delta, thr)
         f = sep
         if need.any():
             f = sep.copy()

@@ -202,9 +202,16 @@ def rect_signed_distance(corners_a: FloatArray, corners_b: FloatArray) -> FloatA
     out: FloatArray = sep.copy()
     if apart.size == 0:
         return out
-    ca, cb = corners_a[apart], corners_b[apart]
+    out[apart] = rect_distance_apart(corners_a[apart], corners_b[apart])
+    return out
+
+
+def rect_distance_apart(corners_a: FloatArray, corners_b: FloatArray) -> FloatArray:
+    """:func:`rect_signed_distance` of rectangle pairs known to be disjoint (a positive
+    :func:`rect_separation`), row by row: the same values for any subset of rows."""
     # Disjoint convex polygons: the closest pair involves a vertex of one and an edge of the
     # other.  Distances are never negative zeros, so their minimum is the same in any order.
-    dist = np.minimum(_vertex_edge_distance(ca, cb), _vertex_edge_distance(cb, ca))
-    out[apart] = dist
+    out: FloatArray = np.minimum(
+        _vertex_edge_distance(corners_a, corners_b), _vertex_edge_distance(corners_b, corners_a)
+    )
     return out

@@ -45,8 +45,14 @@ import numpy.typing as npt
 from ccr.diagnostics import Diagnostic, SrcLoc, error, warning
 from ccr.ir import ForbiddenArea
 from ccr.schedule import Plan
-from ccr.verify.episodes import Episode, Query, Search, search_episodes
-from ccr.verify.footprint import FloatArray, footprint_extent, rect_signed_distance
+from ccr.verify.episodes import Episode, Query, Search, exact_needed, search_episodes, search_threshold
+from ccr.verify.footprint import (
+    FloatArray,
+    footprint_extent,
+    rect_distance_apart,
+    rect_separation,
+    rect_signed_distance,
+)
 from ccr.verify.motion import MotionFleet, RobotMotion, plan_grid
 
 __all__ = ["BLOCK_SAMPLES", "SLICE_BLOCKS", "check_geometry"]
@@ -352,8 +358,35 @@ def _split(values: FloatArray, parts: Sequence[FloatArray]) -> list[FloatArray]:
     return _cut(values, [p.shape[0] for p in parts])
 
 
+_NO_INTERVAL = np.full(1, -np.inf)
+
+
+def _sample_distances(ca: list[FloatArray], cb: list[FloatArray], deltas: list[FloatArray], thr: float) -> FloatArray:
+    """The distances a search of robot-robot or robot-area samples starts from, every search's
+    samples (corners ``ca`` and ``cb``, motion bounds ``deltas``) laid end to end: the exact
+    distance where the search at ``thr`` can need it (:func:`~ccr.verify.episodes.exact_needed`),
+    else the separating-axis gap.
+
+    Most candidate samples of a crowded stage are apart by centimetres, where a search only
+    asks whether the distance clears the threshold, and a gap that clears it answers the same;
+    the vertex-to-edge distances (most of an exact distance's cost) are computed only where the
+    answer could differ, so every search's episodes are those of the exact distances.
+    """
+    a, b = np.concatenate(ca), np.concatenate(cb)
+    sep = rect_separation(a, b)
+    # The interval between two searches' samples is never examined (-inf: never near).
+    delta = np.concatenate([part for d in deltas for part in (d, _NO_INTERVAL)][:-1])
+    need, _ = exact_needed(sep, delta, thr)
+    idx = np.flatnonzero(need)
+    out: FloatArray = sep.copy()
+    if idx.size:
+        out[idx] = rect_distance_apart(a[idx], b[idx])
+    return out
+
+
 def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[FloatArray, FloatArray, FloatArray]]:
-    """Per problem: its sample times, exact values there and the motion bounds between them."""
+    """Per problem: its sample times, its values there (exact where its search can need it, see
+    :func:`_sample_distances`) and the motion bounds between them."""
     out: list[tuple[FloatArray, FloatArray, FloatArray]] = []
     # The corners of every candidate range, one footprint evaluation per robot (elementwise,
     # so the same values as the whole grid's corners sliced).
@@ -388,7 +421,7 @@ def _initial_values(ctx: _Context, problems: Sequence[_Problem]) -> list[tuple[F
             corners.get(b) if b is not None else np.broadcast_to(ctx.area_corners[problems[i].other], c.shape)
             for (i, _, b), c in zip(asks, ca, strict=True)
         ]
-        dist = rect_signed_distance(np.concatenate(ca), np.concatenate(cb))
+        dist = _sample_distances(ca, cb, [out[i][2] for i, _, _ in asks], search_threshold(ctx.clearance))
         for (i, _, _), f in zip(asks, _split(dist, ca), strict=True):
             t, _, delta = out[i]
             out[i] = (t, f, delta)
