@@ -181,3 +181,45 @@ def test_pair_touch_gives_the_search_between_samples_its_exact_inputs(
                     assert seen[n_exact:] == seen[:n_exact]
                 elif n_exact:
                     assert not any(seen[0][0])  # type: ignore[arg-type]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.one_of(st.floats(-0.2, 0.0), st.floats(0.0, 0.08), st.floats(0.08, 0.6)),  # exact value
+            # How far below it the gap lies (a fraction of it, when apart).
+            st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.8, 0.9, 0.97])),
+            st.one_of(st.floats(0.0, 0.3), st.floats(0.3, 1.2)),  # motion bound to the next sample
+        ),
+        min_size=2,
+        max_size=40,
+    ),
+    st.sampled_from([0.0, 0.05]),
+    st.floats(1.0, 9.0),
+)
+def test_searching_from_gaps_where_no_exact_distance_is_needed_finds_the_same_episodes(
+    rows: list[tuple[float, float, float]], threshold: float, wave: float
+) -> None:
+    # exact_needed's claim, for any exact values, any gaps below them (equal where not apart)
+    # and any evaluators between samples: a search started from gaps wherever it does not need
+    # the exact value makes every decision the exact search makes, so its episodes are equal.
+    from ccr.verify.episodes import exact_needed, search_threshold
+
+    f = np.array([r[0] for r in rows])
+    sep = np.where(f > 0.0, f * (1.0 - np.array([r[1] for r in rows])), f)
+    sep = np.where((f > 0.0) & (sep <= 0.0), f, sep)  # a gap of an apart pair is positive
+    delta = np.array([r[2] for r in rows])[:-1]
+    t = np.arange(f.size) * 0.02
+
+    def f_at(times: FloatArray) -> FloatArray:
+        return 0.3 * np.sin(wave * times) - 0.05
+
+    def bound(ta: FloatArray, tb: FloatArray) -> FloatArray:
+        return np.abs(tb - ta) * wave * 0.3
+
+    need, _ = exact_needed(sep, delta, search_threshold(threshold))
+    mixed = np.where(need | (sep <= 0.0), f, sep)
+    want = find_episodes(t, f, delta, f_at, bound, threshold)
+    got = find_episodes(t, mixed, delta, f_at, bound, threshold)
+    assert got == want

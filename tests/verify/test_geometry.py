@@ -330,6 +330,43 @@ def test_searching_together_finds_what_each_search_finds_alone(specs, with_area)
     assert [repr(d) for d in together] == [repr(d) for d in alone]
 
 
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(crowd_st, st.booleans(), st.sampled_from([0.0, 0.02, 0.05]))
+def test_gaps_where_the_search_cannot_need_the_distance_change_no_episode(specs, with_area, clearance) -> None:  # type: ignore[no-untyped-def]
+    # The searches start from separating-axis gaps wherever exact distances cannot change their
+    # decisions (episodes.exact_needed): every diagnostic, to the last bit of its window and
+    # extreme, must be the one of exact distances at every candidate sample.
+    import ccr.verify.geometry as geometry
+    from ccr.verify.footprint import rect_signed_distance
+
+    plan = _crowd_plan(specs, with_area)
+    fast = check_geometry(plan, clearance=clearance)
+    kept = geometry._sample_distances
+
+    def exact(ca, cb, deltas, thr):  # type: ignore[no-untyped-def]
+        return rect_signed_distance(np.concatenate(ca), np.concatenate(cb))
+
+    geometry._sample_distances = exact
+    try:
+        slow = check_geometry(plan, clearance=clearance)
+    finally:
+        geometry._sample_distances = kept
+    assert [repr(d) for d in fast] == [repr(d) for d in slow]
+
+
+def test_exact_distances_are_needed_near_the_threshold_and_around_examined_intervals() -> None:
+    from ccr.verify.episodes import exact_needed
+
+    sep = np.array([0.5, 0.5, 0.03, 0.5, -0.1, 0.5, 0.5, 0.5])
+    # Interval 5 (samples 5-6) moves enough to dip below the threshold; interval 6 is the -inf
+    # between two searches, never examined.
+    delta = np.array([0.01, 0.01, 0.01, 0.01, 0.01, 0.99, -np.inf])
+    need, near = exact_needed(sep, delta, 0.05)
+    assert near.tolist() == [False, False, False, False, False, True, False]
+    # Sample 2 is apart but within the threshold; sample 4 overlaps (its gap is its distance).
+    assert need.tolist() == [False, False, True, False, False, True, True, False]
+
+
 def test_jobs_give_the_same_diagnostics(monkeypatch: pytest.MonkeyPatch) -> None:
     import ccr.verify.geometry as geometry
 
