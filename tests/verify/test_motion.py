@@ -58,6 +58,11 @@ def test_state_and_distance_travelled_equal_the_plan_s_evaluation(mv, accel, hum
         s_local, _ = ps.motion.profile.at(np.array([t - ps.t_start]))
         want = motion._s_start[j] + (s_local[0] if ps.motion.path is not None else 0.0)
         assert _bits(arc[i : i + 1])[0] == _bits(np.array([want]))[0]
+    # Both at once (the drift analysis's halving boxes): the same corners and distances.
+    for clearance in (0.0, 0.025):
+        corners, both_arc = motion.corners_and_arc(times, clearance)
+        assert np.array_equal(_bits(corners), _bits(motion.corners_at(times, clearance)))
+        assert np.array_equal(_bits(both_arc), _bits(arc))
 
 
 def _array_separation(ca: FloatArray, cb: FloatArray) -> FloatArray:
