@@ -210,7 +210,7 @@ def test_searching_from_gaps_where_no_exact_distance_is_needed_finds_the_same_ep
     sep = np.where(f > 0.0, f * (1.0 - np.array([r[1] for r in rows])), f)
     sep = np.where((f > 0.0) & (sep <= 0.0), f, sep)  # a gap of an apart pair is positive
     delta = np.array([r[2] for r in rows])[:-1]
-    t = np.arange(f.size) * 0.02
+    t = np.asarray(np.arange(f.size) * 0.02, dtype=np.float64)
 
     def f_at(times: FloatArray) -> FloatArray:
         return 0.3 * np.sin(wave * times) - 0.05
