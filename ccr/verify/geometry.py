@@ -13,8 +13,9 @@ Method (see ``docs/verification.md``, section "Geometry"):
    for the pairs it returns, the blocks' boxes are compared in numpy.  Pairs not reported are
    provably apart by at least the clearance.
 3. **Narrow phase.**  On candidate blocks the exact signed distance of the two rectangles is
-   computed at every sample (closed-form, :mod:`ccr.verify.footprint`, cross-checked against
-   fcl's distance in the tests).  Between two samples the distance cannot dip below
+   computed at every sample where the search can need it (closed-form, :mod:`ccr.verify.footprint`,
+   cross-checked against fcl's distance in the tests); elsewhere its lower bound, the
+   separating-axis gap, decides the same (:func:`_sample_distances`).  Between two samples the distance cannot dip below
    ``(f(ta) + f(tb) - delta) / 2`` (both robots' bounds added); intervals where that lower
    bound is under the clearance are bisected with ``state_at`` until a contact is found or the
    bound proves the interval clear (down to ``episodes.LENGTH_TOLERANCE``).  The searches of a
