@@ -26,12 +26,14 @@ __all__ = [
     "PairTouch",
     "Query",
     "Search",
+    "exact_needed",
     "find_episodes",
     "has_episode",
     "pair_episodes",
     "pair_touch",
     "run_search",
     "search_episodes",
+    "search_threshold",
 ]
 
 #: Contacts shallower than this (m) may be missed between samples; nothing deeper is.
@@ -41,6 +43,8 @@ _EPS = 1e-9
 #: Rounds of 16-section when refining an episode boundary: a sample step / 16**3.
 _REFINE_ROUNDS = 3
 _SECTIONS = 16
+#: The inner points of a bracket's 16-section, as fractions of its width.
+_FRACTIONS = np.linspace(0.0, 1.0, _SECTIONS + 1)[1:-1]
 #: Upper bound on the bisection frontier, so a pathological exact graze stays bounded.
 _MAX_FRONTIER = 200_000
 
@@ -80,23 +84,28 @@ def _refine(
     """
     seen_t: list[FloatArray] = []
     seen_f: list[FloatArray] = []
-    frac = np.linspace(0.0, 1.0, _SECTIONS + 1)[1:-1]
+    if tl.size == 0:
+        return tl, tr, seen_t, seen_f
+    n = tl.size
+    inner = _SECTIONS - 1
+    # Per bracket: its left end, the inner points, its right end (one row each); the state
+    # change is looked for in the inner points, with a last column that always "changes" so that
+    # argmax finds the right end where none does.
+    ext = np.empty((n, _SECTIONS + 1))
+    changed = np.ones((n, _SECTIONS), dtype=bool)
+    base = np.arange(n) * (_SECTIONS + 1)
     for _ in range(_REFINE_ROUNDS):
-        if tl.size == 0:
-            break
-        pts = tl[:, None] + (tr - tl)[:, None] * frac[None, :]
-        vals = yield (pts.ravel(), None)
-        states = (vals < thr).reshape(pts.shape)
-        seen_t.append(pts.ravel())
+        pts = tl[:, None] + (tr - tl)[:, None] * _FRACTIONS[None, :]
+        flat = pts.ravel()
+        vals = yield (flat, None)
+        seen_t.append(flat)
         seen_f.append(vals)
-        changed = states != left_state[:, None]
-        has = changed.any(axis=1)
-        first = np.where(has, changed.argmax(axis=1), len(frac))
-        ext = np.concatenate([tl[:, None], pts, tr[:, None]], axis=1)
-        rows = np.arange(tl.size)
-        new_tr = ext[rows, first + 1]
-        new_tl = ext[rows, first]
-        tl, tr = new_tl, new_tr
+        np.not_equal(vals.reshape(n, inner) < thr, left_state[:, None], out=changed[:, :inner])
+        first = base + changed.argmax(axis=1)
+        ext[:, 0] = tl
+        ext[:, 1:-1] = pts
+        ext[:, -1] = tr
+        tl, tr = ext.ravel()[first], ext.ravel()[first + 1]
     return tl, tr, seen_t, seen_f
 
 
@@ -173,6 +182,11 @@ def _refined_runs(
     return t_start, t_end, ref_t, ref_f
 
 
+def search_threshold(threshold: float) -> float:
+    """The value a search compares distances with: exactly touching is not a contact."""
+    return threshold - _EPS
+
+
 def search_episodes(t: FloatArray, f: FloatArray, delta: FloatArray, threshold: float) -> Search:
     """The episode search of :func:`find_episodes` as a generator that asks for what it needs.
 
@@ -181,7 +195,7 @@ def search_episodes(t: FloatArray, f: FloatArray, delta: FloatArray, threshold: 
     answer all their queries of one round with one vectorised evaluation per robot
     (``ccr.verify.geometry`` does); :func:`run_search` drives one search with two functions.
     """
-    thr = threshold - _EPS
+    thr = search_threshold(threshold)
     extra_t, extra_f, found_any = yield from _hidden_contacts(t, f, delta, thr)
     if not (f < thr).any() and not found_any:
         return []
@@ -196,8 +210,9 @@ def search_episodes(t: FloatArray, f: FloatArray, delta: FloatArray, threshold: 
     seen_t = np.concatenate([all_t, ref_t])
     seen_f = np.concatenate([all_f, ref_f])
     out: list[Episode] = []
-    for a, b in zip(t_start, t_end, strict=True):
-        m = (seen_t >= a) & (seen_t <= b) & (seen_f < thr)
+    below = seen_f < thr
+    for a, b in zip(t_start.tolist(), t_end.tolist(), strict=True):
+        m = (seen_t >= a) & (seen_t <= b) & below
         if m.any():
             idx = np.flatnonzero(m)[np.argmin(seen_f[m])]
             out.append(Episode(float(a), float(b), float(seen_f[idx]), float(seen_t[idx])))
@@ -305,6 +320,27 @@ _TOUCH_BLOCK = 128
 _GAP_ROUNDING = 1e-6
 
 
+def exact_needed(sep: FloatArray, delta: FloatArray, thr: float) -> tuple[BoolArray, BoolArray]:
+    """Where an episode search needs the exact distance, given the separating-axis gaps ``sep``
+    at the samples (``delta[i]``: the motion bound over sample interval ``i``; ``-inf`` marks an
+    interval the search never examines, between two searches' samples laid end to end), for a
+    search at ``thr`` (its threshold less the slack): the apart samples near the threshold and
+    both ends of the intervals the search between samples could examine.  Returns that and
+    those intervals.
+
+    Elsewhere the gap changes none of the search's decisions (see :class:`PairTouch`): a gap is
+    a lower bound on the distance (up to rounding far below :data:`_GAP_ROUNDING`) and, where it
+    is not positive, the exact distance itself.
+    """
+    apart = sep > 0.0
+    near = 0.5 * (sep[:-1] + sep[1:] - delta) < thr + _GAP_ROUNDING
+    need = apart & (sep < thr + _GAP_ROUNDING)
+    need[:-1] |= near
+    need[1:] |= near
+    need &= apart
+    return need, near
+
+
 class PairTouch:
     """:func:`pair_touch` of two robots on many windows of the same grid, answering from
     separating-axis gaps computed once per block of :data:`_TOUCH_BLOCK` samples, with exact
@@ -365,13 +401,7 @@ class PairTouch:
         if (~apart & (sep < thr)).any():
             return True  # a sample overlapping deeper than the threshold
         delta = self.a.delta[s0:s1] + self.b.delta[s0:s1]
-        # Where the exact distance matters: apart samples near the threshold, and both ends of
-        # the intervals the search between samples could examine.
-        near = 0.5 * (sep[:-1] + sep[1:] - delta) < thr + _GAP_ROUNDING
-        need = apart & (sep < thr + _GAP_ROUNDING)
-        need[:-1] |= near
-        need[1:] |= near
-        need &= apart
+        need, near = exact_needed(sep, delta, thr)
         f = sep
         if need.any():
             f = sep.copy()
