@@ -37,6 +37,9 @@ class RobotChain:
     tags: tuple[StepTag, ...]
     #: The plan segment of each step (a barrier step: the segment before it, ``-1`` if none).
     seg_of_step: tuple[int, ...]
+    #: The chain's runs of equal tags, in order, as their lengths: a barrier and a wait are runs
+    #: of one step, a move the run of its cells (no two neighbouring runs share a tag).
+    run_lengths: tuple[int, ...]
 
 
 def _drift_of(plan: Plan, drift: float) -> dict[str, float]:
@@ -57,11 +60,15 @@ def _robot_chain(plan: Plan, rp: RobotPlan) -> RobotChain:
     steps: list[Step] = []
     tags: list[StepTag] = []
     seg_of: list[int] = []
+    runs: list[int] = []
 
-    def add(step: Step, tag: StepTag, seg: int) -> None:
-        steps.append(step)
-        tags.append(tag)
-        seg_of.append(seg)
+    def add(step: Step, tag: StepTag, seg: int, n: int = 1) -> None:
+        # A move's cells are equal and ``Step`` is frozen: one object repeated ``n`` times (a
+        # crowded 32 x 200 show has 330,000 cells; building each one cost a second).
+        steps.extend([step] * n)
+        tags.extend([tag] * n)
+        seg_of.extend([seg] * n)
+        runs.append(n)
 
     for i, ps in enumerate(rp.segments):
         for b in sorted(bars.get(i, ())):
@@ -71,11 +78,10 @@ def _robot_chain(plan: Plan, rp: RobotPlan) -> RobotChain:
             add(Step(d, drifts=False, tag=("wait", i)), ("wait", i), i)
             continue
         n = max(1, math.ceil(d / CELL_TIME - 1e-9))
-        for _ in range(n):
-            add(Step(d / n, tag=("move", i)), ("move", i), i)
+        add(Step(d / n, tag=("move", i)), ("move", i), i, n)
     for b in sorted(bars.get(len(rp.segments), ())):
         add(Step(barrier=b, tag=("barrier", b)), ("barrier", b), len(rp.segments) - 1)
-    return RobotChain(name, rp, tuple(steps), tuple(tags), tuple(seg_of))
+    return RobotChain(name, rp, tuple(steps), tuple(tags), tuple(seg_of), tuple(runs))
 
 
 def build_network(plan: Plan, drift: float = DEFAULT_DRIFT) -> tuple[TimingNetwork, dict[str, RobotChain]]:

@@ -113,6 +113,15 @@ class RobotPieces:
         return self.chain.plan
 
 
+def _runs(chain: RobotChain) -> tuple[npt.NDArray[np.bool_], IntArray]:
+    """Per step: is it a cell of a move, and the boundary where its run of equal tags ends
+    (from the chain's runs, not step by step: a crowded 32 x 200 show has 330,000 steps)."""
+    runs = np.array(chain.run_lengths, dtype=np.int64)
+    ends = np.cumsum(runs)
+    run_move = np.array([chain.tags[k][0] == "move" for k in (ends - runs).tolist()], dtype=np.bool_)
+    return np.repeat(run_move, runs), np.repeat(ends, runs)
+
+
 def _sample(chain: RobotChain, net: TimingNetwork, dt: float, clearance: float) -> _Samples:
     """Geometry samples along the nominal chain: every ``dt`` inside each timed step.
 
@@ -122,7 +131,7 @@ def _sample(chain: RobotChain, net: TimingNetwork, dt: float, clearance: float) 
     """
     tb = np.asarray(net.nominal.boundary[chain.name], dtype=np.float64)
     t0, t1 = tb[:-1], tb[1:]
-    move = np.array([tag[0] == "move" for tag in chain.tags], dtype=np.bool_)
+    move = _runs(chain)[0]
     timed = t1 > t0
     span = t1 - t0
     cells = np.where(move & timed, np.maximum(1, np.ceil(span / dt - 1e-9)), np.where(timed, 1, 0)).astype(np.int64)
@@ -143,51 +152,76 @@ def _sample(chain: RobotChain, net: TimingNetwork, dt: float, clearance: float) 
     return _Samples(sample_t, bnd, corners, np.asarray(st.heading, dtype=np.float64), np.stack([st.x, st.y], -1))
 
 
+def _first_reaching(
+    starts: IntArray, cap: IntArray, limits: Sequence[tuple[FloatArray, float]]
+) -> IntArray:
+    """For each ``s = starts[i]``, the first ``k`` in ``s + 1 .. cap[i]`` with
+    ``cum[k] - cum[s] >= limit`` for some ``(cum, limit)`` of ``limits`` (``cap[i]`` if none);
+    every ``cum`` is non-decreasing.
+
+    A binary search for all starts at once, on the subtraction itself (not on
+    ``cum[k] >= cum[s] + limit``, which can round the other way): rounding is monotone, so
+    ``cum[k] - cum[s]`` does not decrease in ``k`` and the test holds from one index on.
+    """
+    bases = [(cum, cum[starts], limit) for cum, limit in limits]
+    lo = starts.copy()  # no answer at or before ``lo``
+    hi = cap.copy()  # the answer is at or before ``hi``
+    while True:
+        open_ = np.flatnonzero(hi - lo > 1)
+        if open_.size == 0:
+            return hi
+        mid = (lo[open_] + hi[open_]) // 2
+        ok = np.zeros(open_.size, dtype=np.bool_)
+        for cum, base, limit in bases:
+            ok |= cum[mid] - base[open_] >= limit
+        hi[open_[ok]] = mid[ok]
+        lo[open_[~ok]] = mid[~ok]
+
+
 def _cut(chain: RobotChain, smp: _Samples, net: TimingNetwork) -> list[Piece]:
-    """Pieces of whole cells by distance, rotation and time; barrier stands; the final rest."""
+    """Pieces of whole cells by distance, rotation and time; barrier stands; the final rest.
+
+    A move's cells are cut greedily: a piece starting at boundary ``s`` ends at the first later
+    boundary where the distance or the rotation travelled since ``s``, or the planned time since
+    ``s``, reaches its limit, or where the move ends.  The end of a piece starting at any
+    boundary is found for all boundaries at once (:func:`_first_reaching`); only the walk from
+    piece to piece is a loop.  ``tests/verify/test_timing_pieces.py`` pins it to the
+    step-by-step cut.
+    """
     rtype = chain.plan.decl.type
     max_dist = 0.5 * min(rtype.footprint.length, rtype.footprint.width)
-    tb = net.nominal.boundary[chain.name]
+    tb = np.asarray(net.nominal.boundary[chain.name], dtype=np.float64)
     step_len = np.zeros(len(smp.t))
     step_len[1:] = np.linalg.norm(np.diff(smp.xy, axis=0), axis=1)
     step_rot = np.zeros(len(smp.t))
     step_rot[1:] = np.abs(np.diff(smp.heading))
-    cum_len = np.cumsum(step_len)
-    cum_rot = np.cumsum(step_rot)
-    pieces: list[Piece] = []
     bnd = smp.at_boundary
-
-    def add(kind: PieceKind, p1: int, p2: int | None, seg: int) -> None:
-        s1 = int(bnd[p1])
-        s2 = int(bnd[p2]) if p2 is not None else s1
-        pieces.append(Piece(chain.name, len(pieces), (p1, p2), (s1, s2), kind, seg))
-
-    k = 0
+    # The distance and rotation travelled up to each chain boundary.
+    cum_len = np.cumsum(step_len)[bnd]
+    cum_rot = np.cumsum(step_rot)[bnd]
     n = len(chain.steps)
+    tags = chain.tags
+    move, run_end = _runs(chain)
+    starts = np.flatnonzero(move)
+    end = np.arange(1, n + 1, dtype=np.int64)
+    if starts.size:
+        limits = [(cum_len, max_dist), (cum_rot, PIECE_ROTATION), (tb, PIECE_TIME - 1e-9)]
+        end[starts] = _first_reaching(starts, run_end[starts], limits)
+    at = bnd.tolist()
+    end_of = end.tolist()
+    seg_of = chain.seg_of_step
+    name = chain.name
+    pieces: list[Piece] = []
+    k = 0
     while k < n:
-        kind, which = tag = chain.tags[k]
+        kind, which = tags[k]
+        e = end_of[k]
         if kind == "barrier":
-            add("barrier", k, k + 1, chain.seg_of_step[k])
-            k += 1
-            continue
-        if kind == "wait":
-            add("wait", k, k + 1, which)
-            k += 1
-            continue
-        start = k
-        while k < n and chain.tags[k] == tag:
-            k += 1
-            s0, s1 = int(bnd[start]), int(bnd[k])
-            last = k >= n or chain.tags[k] != tag
-            if (
-                last
-                or cum_len[s1] - cum_len[s0] >= max_dist
-                or cum_rot[s1] - cum_rot[s0] >= PIECE_ROTATION
-                or tb[k] - tb[start] >= PIECE_TIME - 1e-9
-            ):
-                add("move", start, k, which)
-                start = k
-    add("rest", n, None, len(chain.plan.segments) - 1)
+            pieces.append(Piece(name, len(pieces), (k, e), (at[k], at[e]), "barrier", seg_of[k]))
+        else:
+            pieces.append(Piece(name, len(pieces), (k, e), (at[k], at[e]), kind, which))
+        k = e
+    pieces.append(Piece(name, len(pieces), (n, None), (at[n], at[n]), "rest", len(chain.plan.segments) - 1))
     return pieces
 
 
@@ -216,6 +250,11 @@ def _boxes_of(corners: FloatArray, heading: FloatArray, a: IntArray, b: IntArray
     out = np.empty((len(a), 4, 2))
     if len(a) == 0:
         return out
+    # The largest corner motion from each sample to the next, once for all ranges (the same
+    # differences and norms as on each range's own samples: the padding's motion is zero).
+    motion = np.zeros(max(len(corners) - 1, 1))
+    if len(corners) > 1:
+        motion = np.linalg.norm(np.diff(corners, axis=0), axis=-1).max(axis=1)
     length = b - a + 1
     order = np.argsort(length, kind="stable")
     start = 0
@@ -233,7 +272,7 @@ def _boxes_of(corners: FloatArray, heading: FloatArray, a: IntArray, b: IntArray
         pu = np.einsum("kwcd,kd->kwc", c, u)
         pv = np.einsum("kwcd,kd->kwc", c, v)
         if width > 1:
-            disp = np.linalg.norm(np.diff(c, axis=1), axis=-1).max(axis=(1, 2))
+            disp = motion[np.minimum(idx[:, :-1], b[idx_rows, None] - 1)].max(axis=1)
             margin = np.where(length[idx_rows] > 1, 0.5 * 1.05 * disp + 1e-6, 0.0)
         else:
             margin = np.zeros(len(idx_rows))
@@ -250,35 +289,26 @@ def _boxes_of(corners: FloatArray, heading: FloatArray, a: IntArray, b: IntArray
 
 def _leaves(pieces: Sequence[Piece], smp: _Samples, tb: FloatArray) -> Leaves:
     """Cells of every piece (a barrier stand and the rest are one leaf each), with their boxes."""
-    sp0: list[int] = []
-    sp1: list[int] = []
-    mv: list[bool] = []
-    plo: list[int] = []
-    phi: list[int] = []
-    for p in pieces:
-        plo.append(len(sp0))
-        if p.kind in ("move", "wait"):
-            assert p.span[1] is not None
-            for k in range(p.span[0], p.span[1]):
-                sp0.append(k)
-                sp1.append(k + 1)
-                mv.append(p.kind == "move")
-        else:
-            sp0.append(p.span[0])
-            sp1.append(-1 if p.span[1] is None else p.span[1])
-            mv.append(False)
-        phi.append(len(sp0))
-    span0 = np.array(sp0, dtype=np.int64)
-    span1 = np.array(sp1, dtype=np.int64)
+    n = len(pieces)
+    p0 = np.fromiter((p.span[0] for p in pieces), dtype=np.int64, count=n)
+    p1 = np.fromiter((-1 if p.span[1] is None else p.span[1] for p in pieces), dtype=np.int64, count=n)
+    kinds = [p.kind for p in pieces]
+    cells = np.fromiter((k in ("move", "wait") for k in kinds), dtype=np.bool_, count=n)
+    moves = np.fromiter((k == "move" for k in kinds), dtype=np.bool_, count=n)
+    # A move or a wait: one leaf per cell, ``(k, k + 1)``; anything else: one leaf, its span.
+    count = np.where(cells, p1 - p0, 1)
+    phi = np.cumsum(count)
+    plo = phi - count
+    within = np.arange(int(phi[-1]) if n else 0, dtype=np.int64) - np.repeat(plo, count)
+    span0 = np.repeat(p0, count) + within
+    span1 = np.where(np.repeat(cells, count), span0 + 1, np.repeat(p1, count))
+    mv = np.repeat(moves, count)
     s0 = smp.at_boundary[span0]
     s1 = np.where(span1 >= 0, smp.at_boundary[np.maximum(span1, 0)], s0)
     t0 = tb[span0]
     t1 = np.where(span1 >= 0, tb[np.maximum(span1, 0)], np.inf)
     boxes = _boxes_of(smp.corners, smp.heading, s0, s1)
-    return Leaves(
-        span0, span1, t0, t1, np.array(mv, dtype=np.bool_), boxes, boxes.min(axis=1), boxes.max(axis=1),
-        np.array(plo, dtype=np.int64), np.array(phi, dtype=np.int64),
-    )
+    return Leaves(span0, span1, t0, t1, mv, boxes, boxes.min(axis=1), boxes.max(axis=1), plo, phi)
 
 
 def robot_pieces(chain: RobotChain, net: TimingNetwork, dt: float, clearance: float) -> RobotPieces:
