@@ -132,6 +132,6 @@ def test_halving_boxes_are_the_boxes_of_each_half(near: CompileResult) -> None:
                 xm = 0.5 * (x0 + x1)
                 todo += [(x0, xm), (xm, x1)]
         assert seen >= 63
-        assert len(halving._margin) == seen  # the tree built in arrays is the search's, no more
+        assert len(halving._boxes) == seen  # the tree built in arrays is the search's, no more
     standing = geo.halving_boxes("A", 5.0, 5.1, False, NEAR_RESOLUTION)
     assert standing.box(5.0, 5.1) == box_corners(geo.box("A", 5.0, 5.1, False))

@@ -104,22 +104,29 @@ def _box_around(c: FloatArray, margin: float) -> FloatArray:
     return np.array([[[cu * u[0] + cv * v[0], cu * u[1] + cv * v[1]] for cu, cv in pts]])
 
 
-#: A box as the near-miss search tests it: its four corners and its two unit edge normals.
-BoxCorners = tuple[tuple[tuple[float, float], ...], tuple[tuple[float, float], ...]]
+#: A box as the near-miss search tests it, as 16 floats: its four corners ``x, y``; its two unit
+#: edge normals ``nx, ny``; the extent ``lowest, highest`` of its own corners' projections on
+#: each of those normals.
+BoxCorners = tuple[float, ...]
 
 
 def box_corners(box: FloatArray) -> BoxCorners:
     """Corners (as floats) and edge normals of a box (1, 4, 2), as ``rect_separation`` computes
-    them: each edge turned a quarter left and divided by its length (kept when zero)."""
+    them: each edge turned a quarter left and divided by its length (kept when zero); and the
+    box's extent along each normal (projections ``nx * x + ny * y``, as :func:`separation`'s)."""
     c = [(float(x), float(y)) for x, y in box[0].tolist()]
-    normals = []
+    normals: list[float] = []
+    extents: list[float] = []
     for i in (0, 1):
         nx, ny = -(c[i + 1][1] - c[i][1]), c[i + 1][0] - c[i][0]
         norm = math.sqrt(nx * nx + ny * ny)
         if not norm > 0.0:
             norm = 1.0
-        normals.append((nx / norm, ny / norm))
-    return tuple(c), tuple(normals)
+        nx, ny = nx / norm, ny / norm
+        normals += (nx, ny)
+        proj = [nx * x + ny * y for x, y in c]
+        extents += (min(proj), max(proj))
+    return (*(v for xy in c for v in xy), *normals, *extents)
 
 
 def separation(a: BoxCorners, b: BoxCorners) -> float:
@@ -128,15 +135,63 @@ def separation(a: BoxCorners, b: BoxCorners) -> float:
     The same operations in the same order (projections ``nx * x + ny * y``, then the largest gap
     over the four normals), so the same number to the last bit (``tests/verify/test_near_miss.py``
     checks it) at a fraction of the cost of numpy calls on arrays of one pair: the near-miss
-    search tests one pair at a time.
+    search tests one pair at a time.  A box's projections on its own normals are its extents,
+    computed once per box; only the other box's corners are projected here.
     """
+    ax0, ay0, ax1, ay1, ax2, ay2, ax3, ay3, anx0, any0, anx1, any1, alo0, ahi0, alo1, ahi1 = a
+    bx0, by0, bx1, by1, bx2, by2, bx3, by3, bnx0, bny0, bnx1, bny1, blo0, bhi0, blo1, bhi1 = b
     best = -math.inf
-    for nx, ny in a[1] + b[1]:
-        pa = [nx * x + ny * y for x, y in a[0]]
-        pb = [nx * x + ny * y for x, y in b[0]]
-        gap = max(min(pb) - max(pa), min(pa) - max(pb))
-        best = max(best, gap)
+    for nx, ny, lo, hi in ((anx0, any0, alo0, ahi0), (anx1, any1, alo1, ahi1)):
+        p0, p1, p2, p3 = nx * bx0 + ny * by0, nx * bx1 + ny * by1, nx * bx2 + ny * by2, nx * bx3 + ny * by3
+        best = max(best, min(p0, p1, p2, p3) - hi, lo - max(p0, p1, p2, p3))
+    for nx, ny, lo, hi in ((bnx0, bny0, blo0, bhi0), (bnx1, bny1, blo1, bhi1)):
+        p0, p1, p2, p3 = nx * ax0 + ny * ay0, nx * ax1 + ny * ay1, nx * ax2 + ny * ay2, nx * ax3 + ny * ay3
+        best = max(best, lo - max(p0, p1, p2, p3), min(p0, p1, p2, p3) - hi)
     return best
+
+
+def _boxes_around(c: FloatArray, margin: FloatArray) -> FloatArray:
+    """:func:`_box_around` of many boxes at once: corners ``c`` (k, 3, 4, 2), margins (k,).
+
+    The same bits as one call per box: the dot products are numpy's own (``np.linalg.norm``'s
+    ``dot`` and the ``@`` of corners and axis, which BLAS may fuse) through stacked ``matmul``,
+    which runs the same kernel on each box; the rest is elementwise.
+    ``tests/verify/test_near_miss.py`` checks it against :func:`_box_around`.
+    """
+    k = c.shape[0]
+    mid = c[:, c.shape[1] // 2]
+    u = mid[:, 0] - mid[:, 1]
+    sq = np.matmul(u[:, None, :], u[:, :, None])[:, 0, 0]
+    u = u / np.maximum(np.sqrt(sq), 1e-12)[:, None]
+    v = np.stack([u[:, 1], -u[:, 0]], -1)
+    flat = np.ascontiguousarray(c).reshape(k, -1, 2)
+    pu = np.matmul(flat, np.ascontiguousarray(u)[:, :, None])[:, :, 0]
+    pv = np.matmul(flat, v[:, :, None])[:, :, 0]
+    u0, u1 = pu.min(axis=1) - margin, pu.max(axis=1) + margin
+    v0, v1 = pv.min(axis=1) - margin, pv.max(axis=1) + margin
+    cu = np.stack([u1, u0, u0, u1], -1)
+    cv = np.stack([v0, v0, v1, v1], -1)
+    return np.stack([cu * u[:, 0:1] + cv * v[:, 0:1], cu * u[:, 1:2] + cv * v[:, 1:2]], -1)
+
+
+def _shapes(boxes: FloatArray) -> list[BoxCorners]:
+    """:func:`box_corners` of many boxes (k, 4, 2) at once (elementwise: the same bits)."""
+    d = boxes[:, 1:3] - boxes[:, 0:2]  # edges 0-1 and 1-2
+    nx, ny = -d[..., 1], d[..., 0]
+    norm = np.sqrt(nx * nx + ny * ny)
+    norm = np.where(norm > 0.0, norm, 1.0)
+    nx, ny = nx / norm, ny / norm
+    proj = nx[:, :, None] * boxes[:, None, :, 0] + ny[:, :, None] * boxes[:, None, :, 1]  # (k, 2, 4)
+    k = boxes.shape[0]
+    flat = np.concatenate(
+        [
+            boxes.reshape(k, 8),
+            np.stack([nx, ny], -1).reshape(k, 4),
+            np.stack([proj.min(axis=2), proj.max(axis=2)], -1).reshape(k, 4),
+        ],
+        axis=1,
+    )
+    return list(map(tuple, flat.tolist()))
 
 
 class HalvingBoxes:
@@ -145,10 +200,9 @@ class HalvingBoxes:
     The near-miss search bisects a cell's planned interval (``mid = (t0 + t1) / 2``, as here)
     down to its resolution and asks for the box of each piece it keeps.  Evaluating the plan
     costs the same for three times as for a hundred, so the footprints at every time the halving
-    can reach, and the motion bounds of every half, are computed at once; each box is then built
-    on first request from those values, exactly as :meth:`NominalGeometry.box` builds it (the
-    plan's evaluation is elementwise: a time's footprint does not depend on the other times
-    evaluated with it).
+    can reach, the motion bounds of every half, and the boxes of all of them are computed at
+    once, exactly as :meth:`NominalGeometry.box` builds each (the plan's evaluation is
+    elementwise: a time's footprint does not depend on the other times evaluated with it).
     """
 
     def __init__(
@@ -176,26 +230,21 @@ class HalvingBoxes:
         x0, x1 = np.concatenate(x0s), np.concatenate(x1s)
         xm = 0.5 * (x0 + x1)
         times = np.unique(np.concatenate([x0, xm, x1]))
-        self._at = dict(zip(times.tolist(), range(times.size), strict=True))
-        self._corners = m.corners_at(times, half_clear)
+        corners = m.corners_at(times, half_clear)
         # Both halves' motion bounds at once (``delta_between``, from the distances travelled at
         # the times already listed: one evaluation, elementwise); a margin is half the larger.
+        i0, im, i1 = np.searchsorted(times, x0), np.searchsorted(times, xm), np.searchsorted(times, x1)
         ta, tb = np.concatenate([x0, xm]), np.concatenate([xm, x1])
         arc = m.arc_at(times)
-        bounds = m._bound(ta, tb, arc[np.searchsorted(times, ta)], arc[np.searchsorted(times, tb)])
+        bounds = m._bound(ta, tb, arc[np.concatenate([i0, im])], arc[np.concatenate([im, i1])])
         n = x0.size
         margins = 0.5 * np.maximum(bounds[:n], bounds[n:])
-        self._margin = dict(zip(zip(x0.tolist(), x1.tolist(), strict=True), margins.tolist(), strict=True))
-        self._boxes: dict[tuple[float, float], BoxCorners] = {}
+        boxes = _boxes_around(corners[np.stack([i0, im, i1], 1)], margins)
+        self._boxes = dict(zip(zip(x0.tolist(), x1.tolist(), strict=True), _shapes(boxes), strict=True))
 
     def box(self, t0: float, t1: float) -> BoxCorners:
         """The box over [t0, t1], an interval of the halving (or any interval for a robot that
         stands still: its box is the pose at the start), ready for :func:`separation`."""
         if self._fixed is not None:
             return self._fixed
-        got = self._boxes.get((t0, t1))
-        if got is None:
-            at = self._at
-            c = self._corners[[at[t0], at[0.5 * (t0 + t1)], at[t1]]]
-            got = self._boxes[(t0, t1)] = box_corners(_box_around(c, self._margin[(t0, t1)]))
-        return got
+        return self._boxes[(t0, t1)]
