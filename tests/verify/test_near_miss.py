@@ -20,7 +20,7 @@ from ccr.verify import verify
 from ccr.verify.footprint import rect_separation
 from ccr.verify.timing import analyze_timing
 from ccr.verify.timing.near_miss import NEAR_RESOLUTION
-from ccr.verify.timing.nominal import NominalGeometry, box_corners, separation
+from ccr.verify.timing.nominal import NominalGeometry, _box_around, _boxes_around, _shapes, box_corners, separation
 from tests.scripts_gen import examples
 
 
@@ -135,3 +135,22 @@ def test_halving_boxes_are_the_boxes_of_each_half(near: CompileResult) -> None:
         assert len(halving._boxes) == seen  # the tree built in arrays is the search's, no more
     standing = geo.halving_boxes("A", 5.0, 5.1, False, NEAR_RESOLUTION)
     assert standing.box(5.0, 5.1) == box_corners(geo.box("A", 5.0, 5.1, False))
+
+
+@settings(max_examples=examples(100), deadline=None)
+@given(k=st.integers(1, 90), scale=st.floats(1e-3, 1e3), seed=st.integers(0, 2**32 - 1))
+def test_boxes_of_a_halving_at_once_are_each_box_alone(k: int, scale: float, seed: int) -> None:
+    """``_boxes_around`` (stacked matmul) and ``_shapes`` give each box's ``_box_around`` and
+    ``box_corners`` to the bit; BLAS may fuse the dot products, so only the same kernel agrees.
+    Some boxes stand still (all samples equal: a zero axis) or are degenerate."""
+    rng = np.random.default_rng(seed)
+    c = rng.normal(size=(k, 3, 4, 2)) * scale + rng.uniform(-10.0, 10.0)
+    still = rng.random(k) < 0.2
+    c[still] = c[still][:, :1]
+    c[rng.random(k) < 0.05] = 0.0
+    margin = np.abs(rng.normal(size=k)) * scale * rng.uniform(0.0, 0.1)
+    got = _boxes_around(c, margin)
+    for i in range(k):
+        want = _box_around(c[i], float(margin[i]))
+        assert np.array_equal(got[i : i + 1], want, equal_nan=True)
+    assert _shapes(got) == [box_corners(got[i : i + 1]) for i in range(k)]
