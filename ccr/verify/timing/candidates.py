@@ -153,12 +153,13 @@ class _Pair:
         return sa, sb
 
 
-def _near_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
-    """Leaf pairs closer in planned time than a cell: below the cell model's resolution, decided
-    inside the cells (closest first), unless the robots touch there in the plan."""
+def _near_hit(pair: _Pair, lo: int, hi: int, pia: int, pib: int) -> Hit | None:
+    """Leaf pairs ``lo:hi`` (closer in planned time than a cell): below the cell model's
+    resolution, decided inside the cells (closest first), unless the robots touch there in the
+    plan."""
     a, b = pair.a.name, pair.b.name
-    for r in rows[pair.gap[rows] < CELL_TIME - 1e-9]:
-        sa, sb = pair.sides(int(r))
+    for r in range(lo, hi):
+        sa, sb = pair.sides(r)
         if not sa.moving and not sb.moving:
             continue  # both standing where their boxes meet: a contact of the plan, if any
         ta, tb = sa.times(), sb.times()
@@ -173,31 +174,36 @@ def _near_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
     return None
 
 
-def _apart_hit(pair: _Pair, rows: IntArray, pia: int, pib: int) -> Hit | None:
-    """Leaf pairs at least a cell apart in planned time, decided exactly on the network.
+def _apart_hit(pair: _Pair, lo: int, hi: int, pia: int, pib: int) -> Hit | None:
+    """Leaf pairs ``lo:hi`` (at least a cell apart in planned time), decided exactly on the
+    network, closest first.
 
     When one pair cannot overlap, no pair further apart in the same order can (the first robot's
-    earlier cells end earlier, the second's later cells start later), so those are skipped.
+    earlier cells end earlier, the second's later cells start later), so those are skipped.  The
+    first question usually settles the candidate, so the masks are made only after it.
     """
-    apart = rows[pair.gap[rows] >= CELL_TIME - 1e-9]
-    alive = np.ones(len(apart), dtype=np.bool_)
-    fa, ja, jb = pair.a_first[apart], pair.xa[apart], pair.xb[apart]
+    alive: npt.NDArray[np.bool_] | None = None
+    k = lo
     while True:
-        live = np.flatnonzero(alive)
-        if live.size == 0:
-            return None
-        k = int(live[0])
-        sa, sb = pair.sides(int(apart[k]))
+        sa, sb = pair.sides(k)
         pair.stats["queries"] += 1
         # Yes or no only (the witness hunt along shifted whole-show timings is for the reported
         # hit, later: :meth:`Hit.witness_on`).
         if pair.net.can_overlap(sa.robot, sa.span(), sb.robot, sb.span(), prefilter=False) is not None:
             return Hit(sa.robot, sb.robot, pia, pib, sa.span(), sb.span(), sa.times(), sb.times())
-        if fa[k]:
-            alive &= ~(fa & (ja <= ja[k]) & (jb >= jb[k]))
+        fa, ja, jb = pair.a_first[lo:hi], pair.xa[lo:hi], pair.xb[lo:hi]
+        if alive is None:
+            alive = np.ones(hi - lo, dtype=np.bool_)
+        i = k - lo
+        if fa[i]:
+            alive &= ~(fa & (ja <= ja[i]) & (jb >= jb[i]))
         else:
-            alive &= ~(~fa & (ja >= ja[k]) & (jb <= jb[k]))
-        alive[k] = False
+            alive &= ~(~fa & (ja >= ja[i]) & (jb <= jb[i]))
+        alive[i] = False
+        live = np.flatnonzero(alive)
+        if live.size == 0:
+            return None
+        k = lo + int(live[0])
 
 
 def pair_hits(
@@ -233,12 +239,19 @@ def pair_hits(
     cand = cand[order]
     pair = _Pair(ma, mb, net, geo, stats, xa[order], xb[order], gap[order], a_first[order])
     cuts = np.flatnonzero(np.diff(cand)) + 1
+    starts = np.concatenate([[0], cuts]).astype(np.int64)
+    ends = np.concatenate([cuts, [len(cand)]]).astype(np.int64)
+    # Within a candidate the rows go by planned gap, so its near rows (closer than a cell) come
+    # first: ``starts[i]:split[i]`` are near, ``split[i]:ends[i]`` apart.
+    near = np.concatenate([[0], np.cumsum(pair.gap < CELL_TIME - 1e-9)])
+    split = starts + (near[ends] - near[starts])
     hits: list[Hit] = []
-    for lo_i, hi_i in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(cand)]]), strict=True):
+    for lo_i, mid_i, hi_i in zip(starts.tolist(), split.tolist(), ends.tolist(), strict=True):
         c = int(cand[lo_i])
         pia, pib = int(ia[c]), int(ib[c])
-        rows = np.arange(lo_i, hi_i)
-        found = _near_hit(pair, rows, pia, pib) or _apart_hit(pair, rows, pia, pib)
+        found = _near_hit(pair, lo_i, mid_i, pia, pib)
+        if found is None and mid_i < hi_i:
+            found = _apart_hit(pair, mid_i, hi_i, pia, pib)
         if found is not None:
             hits.append(found)
     return hits
