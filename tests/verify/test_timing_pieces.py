@@ -32,6 +32,7 @@ from ccr.verify.timing.pieces import (
     Leaves,
     Piece,
     PieceKind,
+    Side,
     _boxes_of,
     _cut,
     _leaves,
@@ -311,3 +312,35 @@ def test_real_show_pieces_are_the_step_by_step_ones(robots: int, instructions: i
         assert [_fields(p) for p in got.pieces] == [_fields(p) for p in want]
         assert np.array_equal(got.boxes, oracle_boxes_of(smp.corners, smp.heading, *np.array([p.samples for p in want]).T))
         assert_same_leaves(got.leaves, oracle_leaves(want, smp, net.nominal.boundary[rp.name]))
+
+
+def oracle_positions(side: Side, t0: float, t1: float) -> tuple[float, float | None]:
+    """``Side.positions`` before it kept its numbers."""
+    p0, p1 = side.span()
+    if not side.moving or p1 is None:
+        return (float(p0), None if p1 is None else float(p1))
+    c0, c1 = float(side.bounds[p0]), float(side.bounds[p1])
+    d = c1 - c0
+    if d <= 0.0:
+        return (float(p0), float(p1))
+
+    def at(t: float) -> float:
+        return p0 + min(1.0, max(0.0, (t - c0) / d))
+
+    return (at(t0), at(t1))
+
+
+def test_side_positions_are_the_old_ones() -> None:
+    plan = compile_source(show_source(2, 13, sync_every=6), "crowded.py").plan
+    assert plan is not None
+    net, chains_ = build_network(plan, 0.05)
+    rng = np.random.default_rng(3)
+    for rp in plan.robots:
+        leaves = robot_pieces(chains_[rp.name], net, plan.dt, 0.05).leaves
+        bounds = net.nominal.boundary[rp.name]
+        for leaf in range(len(leaves.span0)):
+            side = Side(rp.name, leaves, leaf, bounds)
+            t0, t1 = side.times()
+            t1 = t0 + 1.0 if not math.isfinite(t1) else t1
+            for x0, x1 in [(t0, t1), (t0 - 0.5, t1 + 0.5), *(sorted(rng.uniform(t0, t1, 2)) for _ in range(3))]:
+                assert side.positions(float(x0), float(x1)) == oracle_positions(side, float(x0), float(x1))

@@ -11,6 +11,7 @@ cells (a barrier stand and the rest are one leaf each), each with its own box.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -342,17 +343,23 @@ class Side:
         """The leaf's planned times (``inf`` at the end of the rest)."""
         return float(self.leaves.t0[self.leaf]), float(self.leaves.t1[self.leaf])
 
-    def positions(self, t0: float, t1: float) -> PosSpan:
-        """Chain positions of a planned sub-interval of the leaf (a move cell drifts evenly)."""
+    @functools.cached_property
+    def _cell(self) -> tuple[PosSpan | None, float, float, float]:
+        """What :meth:`positions` needs, as Python numbers, once per side (the near-miss search
+        asks at every node it visits): the answer when it is fixed, else the cell's first
+        position, planned start and duration."""
         p0, p1 = self.span()
         if not self.moving or p1 is None:
-            return (float(p0), None if p1 is None else float(p1))
+            return (float(p0), None if p1 is None else float(p1)), 0.0, 0.0, 0.0
         c0, c1 = float(self.bounds[p0]), float(self.bounds[p1])
         d = c1 - c0
         if d <= 0.0:
-            return (float(p0), float(p1))
+            return (float(p0), float(p1)), 0.0, 0.0, 0.0
+        return None, float(p0), c0, d
 
-        def at(t: float) -> float:
-            return p0 + min(1.0, max(0.0, (t - c0) / d))
-
-        return (at(t0), at(t1))
+    def positions(self, t0: float, t1: float) -> PosSpan:
+        """Chain positions of a planned sub-interval of the leaf (a move cell drifts evenly)."""
+        fixed, p0, c0, d = self._cell
+        if fixed is not None:
+            return fixed
+        return (p0 + min(1.0, max(0.0, (t0 - c0) / d)), p0 + min(1.0, max(0.0, (t1 - c0) / d)))
