@@ -166,7 +166,7 @@ def _first_reaching(
     """
     bases = [(cum, cum[starts], limit) for cum, limit in limits]
     lo = starts.copy()  # no answer at or before ``lo``
-    hi = cap.copy()  # the answer is at or before ``hi``
+    hi: IntArray = cap.copy()  # the answer is at or before ``hi``
     while True:
         open_ = np.flatnonzero(hi - lo > 1)
         if open_.size == 0:
