@@ -230,12 +230,13 @@ class HalvingBoxes:
         x0, x1 = np.concatenate(x0s), np.concatenate(x1s)
         xm = 0.5 * (x0 + x1)
         times = np.unique(np.concatenate([x0, xm, x1]))
-        corners = m.corners_at(times, half_clear)
+        # The corners and the distances travelled from one segment lookup and one progress
+        # evaluation (bit for bit ``corners_at`` and ``arc_at``).
+        corners, arc = m.corners_and_arc(times, half_clear)
         # Both halves' motion bounds at once (``delta_between``, from the distances travelled at
         # the times already listed: one evaluation, elementwise); a margin is half the larger.
         i0, im, i1 = np.searchsorted(times, x0), np.searchsorted(times, xm), np.searchsorted(times, x1)
         ta, tb = np.concatenate([x0, xm]), np.concatenate([xm, x1])
-        arc = m.arc_at(times)
         bounds = m._bound(ta, tb, arc[np.concatenate([i0, im])], arc[np.concatenate([im, i1])])
         n = x0.size
         margins = 0.5 * np.maximum(bounds[:n], bounds[n:])
