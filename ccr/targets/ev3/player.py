@@ -1020,7 +1020,8 @@ class Refused(ProtocolError):
 
 
 class LinkError(ProtocolError):
-    """The link is unusable (closed, truncated, out of step, oversized, garbage); the channel is closed."""
+    """The link is unusable (closed, truncated, out of step, oversized, garbage); the channel is
+    closed (after a failed send: it sends no more, and its reader still reads to the end)."""
 
 
 class HandshakeError(LinkError):
@@ -1112,8 +1113,11 @@ class Channel(object):
     channel adds ``seq`` and ``session``) and returns its seq; ``receive(timeout)`` returns the
     next valid message (a dict), or None when nothing came within ``timeout`` seconds.
     ``receive`` raises ``Refused`` for a frame it drops (the channel goes on) and ``LinkError``
-    when the link is unusable (the channel is then closed).  ``send`` may be called from several
-    threads; ``receive`` from one.  The socket is switched to non-blocking; every wait is a
+    when the link is unusable (the channel is then closed).  ``send`` raises ``LinkError`` when
+    the peer is gone or does not read; it then sends nothing more but leaves the socket open, so
+    that ``receive`` still returns what the peer said before it went and then why the link ended
+    (the owner closes the channel).  ``send`` may be called from several threads; ``receive``
+    from one.  The socket is switched to non-blocking; every wait is a
     ``select`` bounded by the timeout given.
     """
 
@@ -1140,6 +1144,11 @@ class Channel(object):
         self.welcome = None  # type: Optional[Dict[str, Any]]
         self.established = False
         self.closed = False
+        # Set when a send failed (the peer reset or stopped reading): nothing more is sent, but
+        # the socket stays open for the reader, since the peer's last words (a truncated frame,
+        # a "stopped" with its reason, its close) are still in our receive buffer and name the
+        # cause; closing here would throw them away and report only "broke while sending".
+        self.send_failed = False
         # Why the link closed, when it failed (not closed on purpose): whichever thread next
         # touches the closed link reports the first cause, not just "closed".
         self.closed_because = None  # type: Optional[str]
@@ -1216,6 +1225,8 @@ class Channel(object):
         with self._lock:
             if not self.established or self.session_key is None:
                 raise LinkError("the link to %s is not established" % self.peer)
+            if self.send_failed:
+                raise self._closed_error()
             seq = self.sent_seq + 1
             payload = dict(fields)
             payload.update(type=kind, seq=seq, session=self.session)
@@ -1256,7 +1267,9 @@ class Channel(object):
             except (BlockingIOError, InterruptedError):
                 sent = 0
             except (OSError, socket.error) as exc:
-                raise self._broken("the link to %s broke while sending (%s)" % (self.peer, exc))
+                if self.closed:  # closed under us by another thread: say why it closed
+                    raise self._closed_error()
+                raise self._send_broken("the link to %s broke while sending (%s)" % (self.peer, exc))
             del self._out[:sent]
             if not self._out:
                 return
@@ -1264,7 +1277,8 @@ class Channel(object):
             if remaining <= 0:
                 if timeout > 0 or len(self._out) > MAX_PENDING:
                     pending = len(self._out)
-                    raise self._broken("%s does not read what is sent to it (%d bytes pending)" % (self.peer, pending))
+                    raise self._send_broken("%s does not read what is sent to it (%d bytes pending)"
+                                            % (self.peer, pending))
                 return
             select.select([], [self.sock], [], remaining)
 
@@ -1307,20 +1321,29 @@ class Channel(object):
             if self.closed:
                 raise self._closed_error()
             with self._lock:
-                if self._out:
-                    self._flush(0.0)
+                if self._out and not self.send_failed:
+                    try:
+                        self._flush(0.0)
+                    except LinkError:
+                        pass  # recorded; reading goes on, to the peer's own last words
             remaining = deadline - time.monotonic()
             try:
                 readable, _w, _x = select.select([self.sock], [], [], max(0.0, remaining))
             except (OSError, ValueError, select.error) as exc:
+                if self.closed:  # another thread closed the socket while we waited
+                    raise self._closed_error()
                 raise self._broken("the link to %s failed (%s)" % (self.peer, exc))
             if not readable:
+                if self.closed:
+                    raise self._closed_error()
                 return None
             try:
                 data = self.sock.recv(65536)
             except (BlockingIOError, InterruptedError):
                 continue
             except (OSError, socket.error) as exc:
+                if self.closed:
+                    raise self._closed_error()
                 raise self._broken("the link to %s broke (%s)" % (self.peer, exc))
             if not data:
                 held = len(self._in)
@@ -1470,6 +1493,19 @@ class Channel(object):
         if self.closed_because is None:
             self.closed_because = reason
         self.close()
+        return LinkError(reason)
+
+    def _send_broken(self, reason):
+        # type: (str) -> LinkError
+        """Stop sending for ``reason`` and return the error to raise; the socket stays open.
+
+        The receiving side still reads what the peer sent before it went (a player's "stopped"
+        and its reason, a truncated frame, its close) and reports that cause; whoever owns the
+        channel closes it (the player when it loses the conductor, the conductor at the end).
+        """
+        if self.closed_because is None:
+            self.closed_because = reason
+        self.send_failed = True
         return LinkError(reason)
 
     def _closed_error(self):

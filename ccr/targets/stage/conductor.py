@@ -196,6 +196,9 @@ class _Robot:
     last_sent: float = 0.0
     waiting_at: int | None = None
     stopped_confirmed: bool = False
+    #: (conductor clock, reason) of the first send that failed: the worker's reader, which reads
+    #: on to the player's last words and its close, names the cause; this is the fallback.
+    send_failed: tuple[float, str] | None = None
     arrived: dict[int, float] = field(default_factory=dict)  # barrier -> conductor clock
     #: (releases so far, next barrier or None for the end, when due there in s of show time).
     due: tuple[int, int | None, float] | None = None
@@ -600,11 +603,9 @@ class Conductor:
 
     def _check(self, setup_deadline: float) -> ShowResult | None:
         now = self.clock()
-        for robot in self.robots.values():
-            if robot.ready and robot.result.lost is None and now - robot.last_heard > self.silence:
-                result = self._lose(robot, f"silent for {now - robot.last_heard:.2f} s")
-                if result is not None:
-                    return result
+        result = self._check_links(now)
+        if result is not None:
+            return result
         if self.start_at is None:
             if all(r.ready for r in self.robots.values()):
                 if not self.wait_for_go or self._go:
@@ -617,6 +618,22 @@ class Conductor:
         if not self._lost_any:
             self._release_ready()
         return self._overdue(now) or self._ending()
+
+    def _check_links(self, now: float) -> ShowResult | None:
+        """Lose the robots silent for longer than the limit, or whose link failed unexplained."""
+        for robot in self.robots.values():
+            if robot.ready and robot.result.lost is None and now - robot.last_heard > self.silence:
+                result = self._lose(robot, f"silent for {now - robot.last_heard:.2f} s")
+                if result is not None:
+                    return result
+            failed = robot.send_failed
+            if failed is not None and robot.result.lost is None and now - failed[0] > self.silence:
+                # The reader did not report the end of the link within the silence limit (a
+                # player that stopped reading but still talks): the send's reason is the cause.
+                result = self._lose(robot, f"connection closed ({failed[1]})")
+                if result is not None:
+                    return result
+        return None
 
     def _start(self) -> None:
         worst = max((r.result.rtt or 0.0) for r in self.robots.values())
@@ -813,7 +830,10 @@ class Conductor:
             self._send(robot, command, reason=reason)
         self._publish("estop" if command == "estop" else "stopped", data={"reason": reason})
         deadline = self.clock() + STOP_CONFIRM
-        while self.clock() < deadline and not all(r.stopped_confirmed or r.result.lost for r in targets):
+        # A robot our stop could not reach (its link failed) will not confirm it: not waited for.
+        while self.clock() < deadline and not all(
+            r.stopped_confirmed or r.result.lost or r.send_failed for r in targets
+        ):
             try:
                 kind, name, payload = self._inbox.get(timeout=0.02)
             except queue.Empty:
@@ -823,7 +843,8 @@ class Conductor:
 
     def _heartbeat(self, now: float) -> None:
         for robot in self.robots.values():
-            if robot.ready and robot.result.lost is None and now - robot.last_sent >= HEARTBEAT:
+            if (robot.ready and robot.result.lost is None and robot.send_failed is None
+                    and now - robot.last_sent >= HEARTBEAT):
                 self._send(robot, "ping")
 
     def _send(self, robot: _Robot, kind: str, **fields: Any) -> None:
@@ -832,8 +853,12 @@ class Conductor:
         try:
             robot.link.send(kind, **fields)
         except LinkError as exc:
-            if robot.result.lost is None and self._stopping is None and not robot.result.done:
-                self._inbox.put(("closed", robot.result.name, str(exc)))
+            # Not lost here: a player that hung up usually said why first (a "stopped" with its
+            # reason, a truncated frame), and those bytes wait in the receive buffer for the
+            # worker, which reports them and then the close in order. Losing the robot for the
+            # send's "broken pipe" would race them (the first reason to reach the queue won).
+            if robot.send_failed is None:
+                robot.send_failed = (self.clock(), str(exc))
             return
         robot.last_sent = self.clock()
         robot.result.messages_out += 1

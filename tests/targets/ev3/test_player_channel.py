@@ -13,6 +13,7 @@ import struct
 import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -227,6 +228,44 @@ def test_a_send_racing_the_close_reports_why_the_link_closed(link: tuple[player.
     with pytest.raises(player.LinkError, match="truncated frame"):
         side.receive(timeout=1.0)
     assert len(raced) == 1 and "truncated frame" in raced[0], raced
+
+
+def test_a_failed_send_leaves_the_peers_last_words_to_read(link: tuple[player.Channel, player.Channel]) -> None:
+    # A player that gives the link up says why ("stopped", its reason) and closes. The conductor's
+    # heartbeat, sent from its main thread, may hit that close before the worker thread has read
+    # the "stopped": the send fails. The socket must stay readable, or the reason in its buffer
+    # is thrown away and the show is reported lost for "broke while sending".
+    conductor, side = link
+    side.send("stopped", reason="silence")
+    side.close()
+    with pytest.raises(player.LinkError, match="broke while sending"):
+        conductor.send("ping")
+    assert not conductor.closed
+    said = conductor.receive(timeout=1.0)
+    assert said is not None and said["type"] == "stopped" and said["reason"] == "silence", said
+    with pytest.raises(player.LinkError, match="closed the link"):
+        conductor.receive(timeout=1.0)
+    assert conductor.closed
+    with pytest.raises(player.LinkError, match=r"is closed: .*broke while sending"):
+        conductor.send("ping")  # nothing more is sent, and the first cause is named
+
+
+def test_a_reader_whose_socket_another_thread_closed_says_why(
+    link: tuple[player.Channel, player.Channel], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The conductor's worker waits in select while another thread closes the link for a cause.
+    # The reader must report that cause, not the select's "bad file descriptor" on the closed
+    # socket. The wrapped select closes the link at exactly that moment.
+    conductor, _side = link
+    select = player.select.select
+
+    def close_while_waiting(*args: Any) -> Any:
+        conductor._broken("the link to Bot is out of step")
+        return select(*args)
+
+    monkeypatch.setattr(player.select, "select", close_while_waiting)
+    with pytest.raises(player.LinkError, match="is closed: the link to Bot is out of step"):
+        conductor.receive(timeout=0.5)
 
 
 def test_oversized_length_is_refused_before_any_allocation(link: tuple[player.Channel, player.Channel]) -> None:

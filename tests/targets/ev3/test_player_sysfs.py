@@ -23,6 +23,7 @@ import pytest
 from ccr.targets.ev3.table import export_tables
 from ccr.targets.sim.plant import ENCODER_VISIBLE, Plant, PlantParams
 from ccr.targets.sim.sysfs import SysfsPlant, heading_error, make_tree, pose_at
+from tests.targets.ev3.children import interruptible_children
 from tests.targets.shows import SHORT, plan_of
 
 pytest.importorskip("ev3dev2")
@@ -46,13 +47,14 @@ def _start(
     harness = SysfsPlant(plant, folders)
     harness.start()
     log = tmp / "log.jsonl"
-    proc = subprocess.Popen(
-        [sys.executable, str(out / "ccr_player.py"), str(out / f"{robot['name']}.json"), "--sysfs", str(tmp / "sys"),
-         "--log", str(log)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    with interruptible_children():  # test_ctrl_c_stops_the_motors sends it a SIGINT
+        proc = subprocess.Popen(
+            [sys.executable, str(out / "ccr_player.py"), str(out / f"{robot['name']}.json"), "--sysfs",
+             str(tmp / "sys"), "--log", str(log)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
     return proc, harness, log
 
 

@@ -19,6 +19,7 @@ from ccr.targets.stage.conductor import Conductor, ShowResult
 from ccr.targets.stage.config import load_stage
 from ccr.targets.stage.events import StageEvent
 from ccr.targets.stage.simulate import SimulatedRobot
+from tests.targets.ev3.children import interruptible_children
 from tests.targets.shows import side_by_side
 
 ROOT = Path(ccr.__file__).resolve().parent.parent
@@ -43,9 +44,11 @@ def cli(*args: str, timeout: float = 120.0, cwd: Path | None = None) -> subproce
 
 
 def start_cli(*args: str, cwd: Path | None = None) -> subprocess.Popen[str]:
-    """``python -m ccr.cli ARGS`` started in the background (the caller kills it in ``finally``)."""
-    return subprocess.Popen([sys.executable, "-m", "ccr.cli", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env(), cwd=cwd)
+    """``python -m ccr.cli ARGS`` started in the background (the caller kills it in ``finally``);
+    it takes a test's SIGINT as Ctrl-C, whatever this process inherited."""
+    with interruptible_children():
+        return subprocess.Popen([sys.executable, "-m", "ccr.cli", *args], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env(), cwd=cwd)
 
 
 def env() -> dict[str, str]:

@@ -9,12 +9,13 @@ anything else), with generous bounds on the clock, so that a loaded machine does
 from __future__ import annotations
 
 import threading
+import time
 from dataclasses import replace
 from typing import Any
 
 import pytest
 
-from ccr.targets.stage.conductor import Conductor, LinkError, ShowResult
+from ccr.targets.stage.conductor import Conductor, LinkClosedError, LinkError, ShowResult
 from ccr.targets.stage.events import StageEvent
 from tests.targets.stage.fakes import FakePlayer, stage_of, synthetic_plan
 
@@ -257,3 +258,58 @@ def test_a_robot_that_talks_but_never_arrives_is_given_up_under_hold_at_barrier(
     # A waited on its mark all along: never late itself; it was stopped once B was given up.
     assert 0 in players["A"].arrivals and not result.robots["A"].lost
     assert players["A"].got("stop") and not players["A"].got("release")
+
+
+class _HangsUpMidShow(FakePlayer):
+    """A player that gives the link up mid-show: its "stopped" (and why) and its close wait in
+    the conductor's receive buffer while the conductor's next heartbeat finds the link broken."""
+
+    def __init__(self, table: dict[str, Any]) -> None:
+        super().__init__(table)
+        self.hung_up = False
+
+    def send(self, kind: str, **fields: Any) -> None:
+        if kind == "ping" and self._start is not None and not self.hung_up and time.monotonic() >= self._start + 0.2:
+            self.hung_up = True
+            self.closed = True  # its robot stops playing
+            raise LinkClosedError("the link to Bot broke while sending (Broken pipe)")
+        super().send(kind, **fields)
+
+
+def test_a_heartbeat_that_finds_the_link_broken_does_not_hide_why_the_player_went() -> None:
+    # The heartbeat goes out from the conductor's thread while the robot's worker thread reads.
+    # The player's last words are made readable only once the failed send has been handled:
+    # the interleaving in which the send's "broken pipe" used to be the reason for the loss.
+    plan, tables = synthetic_plan({"Bot": 3.0}, [])
+    bot = _HangsUpMidShow(tables["Bot"])
+    conductor = Conductor(plan, tables, stage_of(["Bot"]), connect=lambda *_a: bot, log=lambda _line: None)
+    send = conductor._send
+
+    def send_then_the_reader_reads(robot: Any, kind: str, **fields: Any) -> None:
+        send(robot, kind, **fields)
+        if bot.hung_up and bot.outbox.empty() and "stopped" not in bot.sent:
+            bot.outbox.put({"type": "stopped", "reason": "silence"})
+            bot.outbox.put(LinkClosedError("Bot closed the link"))
+
+    conductor._send = send_then_the_reader_reads  # type: ignore[method-assign]
+    result = _bounded(conductor.run, 30.0)
+    assert result.outcome == "lost" and result.lost == ["Bot"], result.reason
+    assert "it stopped itself (silence)" in result.reason, result.reason
+
+
+def test_a_send_failure_the_reader_never_explains_still_loses_the_robot() -> None:
+    # A player that stops reading but goes on talking: only the send knows; the robot is lost
+    # for the send's reason after the silence limit, not kept forever.
+    plan, tables = synthetic_plan({"Bot": 30.0}, [])
+
+    class StopsReading(FakePlayer):
+        def send(self, kind: str, **fields: Any) -> None:
+            if kind == "ping" and self._start is not None:
+                raise LinkClosedError("Bot does not read what is sent to it (9000 bytes pending)")
+            super().send(kind, **fields)
+
+    players = {"Bot": StopsReading(tables["Bot"])}
+    result, events = _run(players, plan, tables)
+    assert result.outcome == "lost", result.reason
+    assert "connection closed (Bot does not read what is sent to it" in result.reason, result.reason
+    assert [e.kind for e in events if e.kind in ("lost", "stopped", "ended")] == ["lost", "stopped", "ended"]
