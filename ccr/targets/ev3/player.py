@@ -1685,6 +1685,9 @@ class StageServer(object):
         self._accept(now)
         self._handshakes(now)
         self._drain()
+        link = self.link
+        if link is not None and link.send_failed:
+            self._lose(link.closed_because or "the link to %s failed while sending" % link.peer)
         if self.link is not None:
             self._heartbeat(self.clock())
         if self.link is not None:
@@ -2139,9 +2142,11 @@ class StageServer(object):
         link.send_timeout = 0.0  # never wait: the control period comes first
         try:
             link.send(kind, **fields)
-        except LinkError as exc:
-            if kind != "stopped":
-                self._lose(exc.reason)
+        except LinkError:
+            # Not lost here: the conductor's last words (a stop, a bye) and its close may still
+            # wait unread; the next service reads them first, then gives the link up for the
+            # send's reason if they did not end it (service, within a period).
+            pass
 
     def _event(self, name, **fields):
         # type: (str, **Any) -> None

@@ -164,6 +164,30 @@ def test_stop_decelerates_within_the_limit_then_holds(short_stage: Stage) -> Non
     assert stage.answer("stopped")["reason"] == "stop"
 
 
+def test_a_progress_that_finds_the_link_reset_still_reads_the_conductors_goodbye(short_stage: Stage) -> None:
+    # The conductor says goodbye and closes with our progress unread (its kernel resets the
+    # connection). If the player's next progress goes out before its loop has read the goodbye,
+    # that send fails; the player must still read the goodbye (and say so), not report a broken
+    # pipe as the reason it stopped.
+    stage = short_stage
+    _load_and_start(stage, 0.1)
+    stage.run(1.2)
+    assert stage.server.mode == "running"
+    for _ in range(3):
+        stage.server.tick(stage.base + stage.t)  # progress the conductor will not read
+    stage.link.send("bye")
+    stage.link.close()
+    for _ in range(20):  # periods only, no service in between: the progress meets the reset
+        stage.t += DT
+        stage.plant.advance(stage.t)
+        stage.server.tick(stage.base + stage.t)
+    assert stage.server.link is not None and stage.server.link.send_failed
+    stage.server.service(time.monotonic())
+    said = stage.err.getvalue()
+    assert stage.server.link is None and stage.server.mode == "held", said
+    assert "said goodbye; motors stopped and holding" in said and "while sending" not in said, said
+
+
 def test_progress_reports_pose_segment_and_lateness(short_stage: Stage) -> None:
     stage = short_stage
     _load_and_start(stage, 0.1)

@@ -287,7 +287,8 @@ def test_forged_replayed_and_truncated_frames_are_refused(tmp_path: Path) -> Non
     fake = ScriptedPlayer(player.read_key(str(key_file)))
     fake.thread.start()
     stage = tmp_path / "stage.toml"
-    write_stage(stage, key_file, {"Bot": ("127.0.0.1", fake.port)})
+    # The frames are the subject, not the silence limit: a starved test thread must not be "silent".
+    write_stage(stage, key_file, {"Bot": ("127.0.0.1", fake.port)}, silence=TEST_SILENCE)
 
     run = ConductorThread(stage, plan).start()
     try:
