@@ -386,9 +386,13 @@ class Conductor:
             link = self._setup(robot)
         except LinkError as exc:
             self._inbox.put(("failed", name, str(exc)))
+            self._close_if_over(robot)
             return
         except Exception as exc:
             self._inbox.put(("failed", name, f"{type(exc).__name__}: {exc}"))
+            self._close_if_over(robot)
+            return
+        if self._close_if_over(robot):
             return
         self._inbox.put(("ready", name, link))
         while not self._closing.is_set():
@@ -403,6 +407,20 @@ class Conductor:
                 return
             if message is not None:
                 self._inbox.put(("message", name, message))
+
+    def _close_if_over(self, robot: _Robot) -> bool:
+        """Close ``robot``'s link if the show ended while its worker set it up; whether it did.
+
+        ``run`` closes the links it finds when it ends; a link opened after that (a slow
+        connection, a setup another robot's failure cut short) would hold the player busy, and
+        the next conductor (a rehearsal's next run) would find it so.  ``robot.link`` is set
+        before this check and ``_closing`` before ``run`` reads the links: one of the two closes it.
+        """
+        if not self._closing.is_set():
+            return False
+        if robot.link is not None:
+            robot.link.close()
+        return True
 
     def _setup(self, robot: _Robot) -> Link:
         """Connect, synchronise, load: everything before the show (in the robot's worker thread)."""
@@ -452,6 +470,8 @@ class Conductor:
         """
         waited_since = self.clock()
         while True:
+            if self._closing.is_set():
+                raise LinkError("the show ended during the setup")
             now = self.clock()
             left = min(REPLY_TIMEOUT - (now - waited_since), deadline - now)
             if left <= 0:

@@ -313,3 +313,28 @@ def test_a_send_failure_the_reader_never_explains_still_loses_the_robot() -> Non
     assert result.outcome == "lost", result.reason
     assert "connection closed (Bot does not read what is sent to it" in result.reason, result.reason
     assert [e.kind for e in events if e.kind in ("lost", "stopped", "ended")] == ["lost", "stopped", "ended"]
+
+
+def test_a_link_opened_after_the_show_ended_is_closed() -> None:
+    # A fails at once; B's connection completes only after the run has returned (a slow network).
+    # Left open, B's link would keep its player busy for the next conductor (a rehearsal's next run).
+    plan, tables = synthetic_plan({"A": 1.0, "B": 1.0}, [])
+    b = FakePlayer(tables["B"])
+    ended = threading.Event()
+
+    def connect(host: str, port: int, key: bytes, timeout: float) -> FakePlayer:
+        del host, key, timeout
+        if port == 10000:
+            raise LinkError("cannot connect to 127.0.0.1:10000 (connection refused)")
+        assert ended.wait(30)
+        return b
+
+    conductor = Conductor(plan, tables, stage_of(["A", "B"]), connect=connect, log=lambda _line: None)
+    result = _bounded(conductor.run, 30.0)
+    ended.set()
+    assert result.outcome == "setup-failed" and "A (127.0.0.1:10000)" in result.reason, result.reason
+    deadline = time.monotonic() + 30.0
+    while not b.closed and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert b.closed, "B's link, opened after the show had ended, was left open"
+    assert "start" not in b.kinds()
