@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import select as select_module
 import socket
 import struct
 import threading
@@ -257,13 +258,13 @@ def test_a_reader_whose_socket_another_thread_closed_says_why(
     # The reader must report that cause, not the select's "bad file descriptor" on the closed
     # socket. The wrapped select closes the link at exactly that moment.
     conductor, _side = link
-    select = player.select.select
+    select = select_module.select
 
     def close_while_waiting(*args: Any) -> Any:
         conductor._broken("the link to Bot is out of step")
         return select(*args)
 
-    monkeypatch.setattr(player.select, "select", close_while_waiting)
+    monkeypatch.setattr(select_module, "select", close_while_waiting)
     with pytest.raises(player.LinkError, match="is closed: the link to Bot is out of step"):
         conductor.receive(timeout=0.5)
 

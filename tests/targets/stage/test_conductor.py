@@ -308,7 +308,7 @@ def test_a_send_failure_the_reader_never_explains_still_loses_the_robot() -> Non
                 raise LinkClosedError("Bot does not read what is sent to it (9000 bytes pending)")
             super().send(kind, **fields)
 
-    players = {"Bot": StopsReading(tables["Bot"])}
+    players: dict[str, FakePlayer] = {"Bot": StopsReading(tables["Bot"])}
     result, events = _run(players, plan, tables)
     assert result.outcome == "lost", result.reason
     assert "connection closed (Bot does not read what is sent to it" in result.reason, result.reason
