@@ -337,6 +337,10 @@ def test_silence_stops_the_motors_within_the_heartbeat_and_a_new_conductor_conne
     link.send("start", at=time.monotonic() + 0.2)
     expect(link, "started", 3.0)
     _wait_driving(short_player, link, 5.0)
+    # The last frame reached the player between these two readings; a test thread preempted
+    # around the send must not shift the bounds: the lower one counts from before the send, the
+    # upper one from after it.
+    before_send = time.monotonic()
     link.send("ping")
     silent_from = time.monotonic()
     # The link stays open but nothing more is sent; watch the motor files.
@@ -350,7 +354,8 @@ def test_silence_stops_the_motors_within_the_heartbeat_and_a_new_conductor_conne
     latency = stopped_at - silent_from
     # The goal: every motor stopped within 0.3 s of the last valid frame, and not before the
     # player's own threshold (a stop at the first missing ping would be a false alarm).
-    assert player.SILENCE_TIMEOUT - 0.01 <= latency <= player.STOP_WITHIN, latency
+    assert stopped_at - before_send >= player.SILENCE_TIMEOUT - 0.01, stopped_at - before_send
+    assert latency <= player.STOP_WITHIN, latency
     line = short_player.wait_line("no valid message", timeout=2.0)
     assert "motors stopped and holding" in line
     (short_player.tmp / "stop-latency.txt").write_text(f"{latency:.4f}\n")
