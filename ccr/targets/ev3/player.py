@@ -1280,7 +1280,12 @@ class Channel(object):
                     raise self._send_broken("%s does not read what is sent to it (%d bytes pending)"
                                             % (self.peer, pending))
                 return
-            select.select([], [self.sock], [], remaining)
+            try:
+                select.select([], [self.sock], [], remaining)
+            except (OSError, ValueError, select.error) as exc:
+                if self.closed:  # the reader closed it while we waited for room
+                    raise self._closed_error()
+                raise self._send_broken("the link to %s failed while sending (%s)" % (self.peer, exc))
 
     # -- receiving --------------------------------------------------------------------------
 
