@@ -252,9 +252,23 @@ def test_garbage_http_and_a_busy_second_conductor_are_refused(short_player: Play
         raw.close()
         assert answer == b""
         short_player.wait_line(words, timeout=5.0)
-    link = short_player.connect()
-    with heartbeat(link), pytest.raises(player.HandshakeError, match="busy"):
-        short_player.connect()
+    # The first link must be alive when the second conductor knocks. A test thread starved for
+    # the player's 0.25 s between the first handshake and its first ping loses that link (the
+    # player says so, and rightly lets the next conductor in): then the premise is retried.
+    for _attempt in range(5):
+        lines_before = len(short_player.lines)
+        link = short_player.connect()
+        with heartbeat(link):
+            try:
+                second = short_player.connect()
+            except player.HandshakeError as exc:
+                assert "busy" in exc.reason, exc.reason
+                break
+        second.close()
+        link.close()
+        short_player.wait_line("no valid message", timeout=5.0, after=lines_before)
+    else:
+        raise AssertionError("the first link was lost to silence in every attempt")
     short_player.wait_line("busy with the conductor", timeout=5.0)
     seq = link.send("sync")
     assert expect(link, "clock", 2.0)["echo"] == seq

@@ -126,6 +126,15 @@ class Stage:
         self.server.close()
 
 
+@pytest.fixture(autouse=True)
+def _no_silence_limit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The server here runs period by period on simulated time, but its heartbeat counts real
+    time: a loaded machine may let 0.25 s pass between two of the test's own steps (encoding a
+    table), and the server would give the link up for silence. The silence promise is tested on
+    real time, on real processes (test_player_net.py); here the limit is out of the way."""
+    monkeypatch.setattr(player, "SILENCE_TIMEOUT", 60.0)
+
+
 @pytest.fixture
 def short_stage(tmp_path: Path) -> Iterator[Stage]:
     stage = Stage(tmp_path, plan_of(SHORT))
