@@ -89,6 +89,10 @@ _WITNESS_STEPS = 60
 #: tens of thousands.
 _LOCAL_QUESTIONS = 4
 
+#: Graph shapes a network family keeps (:class:`_Shape`): one bisection asks its question at up
+#: to a dozen drifts in a row, and a shape of a few hundred nodes holds a few MB of indices.
+_SHAPES = 16
+
 #: An event: a robot and a boundary index in its chain (0 = show start, k = after its k-th step).
 Event = tuple[str, int]
 #: An occupancy interval of a robot: boundaries ``(p1, p2)``; ``p2 = None`` is "for ever".
@@ -257,6 +261,146 @@ def _gap_pair(g: PrecedenceGraph, x: int, y: int) -> _GapPair:
     return _GapPair(-neg_low, high, to_low, to_high, bands)
 
 
+class _BoundSweep:
+    """:func:`~ccr.verify.precedence.gap_bounds` of every graph of one shape, vectorised.
+
+    The table's recurrences (``U(u, u) = 0``; ``U(u, v) = min over q -> u of U(q, v) - lo_qu``
+    where ``v`` is a proper ancestor of ``u``; ``U(u, v) = max over p -> v of U(u, p) + hi_pv``
+    elsewhere) read, for the entry ``(u, v)``, entries one edge back in ``u`` or in ``v``.  So
+    every entry has a *depth*, the longest chain of such reads down to the diagonal, and all
+    the entries of one depth are computed at once: per depth and direction one gather, add and
+    reduction instead of a Python step per entry (a graph of ``L`` levels has about ``L``
+    depths).  Each entry is the same sum or difference of the same two floats and a min or max
+    over the same terms as in ``gap_bounds`` (a node's inputs are padded by repeating its first
+    one, which changes neither), so the table is the same to the bit
+    (``tests/verify/test_stn_shapes.py``).  The index arrays depend on the structure alone and
+    are built once per shape; each drift only gathers its bands.
+    """
+
+    def __init__(self, g: PrecedenceGraph) -> None:
+        n = self.n = g.n
+        level = np.zeros(n, dtype=np.intp)
+        for v in g.order:
+            for p, _, _ in g.preds[v]:
+                level[v] = max(level[v], level[p] + 1)
+        width = self.width = max((len(e) for e in g.preds), default=0)
+        inputs = np.zeros((n, max(width, 1)), dtype=np.intp)
+        slot = np.zeros((n, max(width, 1)), dtype=np.intp)  # where each input's band is in the edge list
+        k = 0
+        for v, edges in enumerate(g.preds):
+            if edges:
+                m = len(edges)
+                inputs[v] = [p for p, _, _ in edges] + [edges[0][0]] * (width - m)
+                slot[v] = list(range(k, k + m)) + [k] * (width - m)
+                k += m
+        anc = g.anc
+        fwd = ~anc
+        np.fill_diagonal(fwd, False)
+        fu, fv = np.nonzero(fwd)
+        bu, bv = np.nonzero(anc)
+        f_dst, f_src = fu * n + fv, fu[:, None] * n + inputs[fv]
+        b_dst, b_src = bu * n + bv, inputs[bu] * n + bv[:, None]
+        # Depths, in order of level sums (an entry reads only entries of smaller sums).
+        step_f, step_b = level[fu] + level[fv], level[bu] + level[bv]
+        depth = np.zeros(n * n, dtype=np.intp)
+        of, ob = np.argsort(step_f, kind="stable"), np.argsort(step_b, kind="stable")
+        top = int(max(step_f.max(initial=0), step_b.max(initial=0))) + 2
+        at_f = np.searchsorted(step_f[of], np.arange(top)).tolist()
+        at_b = np.searchsorted(step_b[ob], np.arange(top)).tolist()
+        for (fa, fb), (ba, bb) in zip(itertools.pairwise(at_f), itertools.pairwise(at_b), strict=True):
+            if fb > fa:
+                i = of[fa:fb]
+                depth[f_dst[i]] = depth[f_src[i]].max(axis=1) + 1
+            if bb > ba:
+                i = ob[ba:bb]
+                depth[b_dst[i]] = depth[b_src[i]].max(axis=1) + 1
+        d_f, d_b = depth[f_dst], depth[b_dst]
+        of, ob = np.argsort(d_f, kind="stable"), np.argsort(d_b, kind="stable")
+        self.f_dst, self.f_src, self.f_w = f_dst[of], f_src[of], slot[fv[of]]
+        self.b_dst, self.b_src, self.b_w = b_dst[ob], b_src[ob], slot[bu[ob]]
+        top = int(depth.max(initial=0)) + 2
+        self.f_at = np.searchsorted(d_f[of], np.arange(1, top)).tolist()
+        self.b_at = np.searchsorted(d_b[ob], np.arange(1, top)).tolist()
+
+    def table(self, g: PrecedenceGraph) -> FloatArray:
+        """The bound table of ``g`` (a graph of this shape)."""
+        n = self.n
+        flat = np.full(n * n, -np.inf)
+        flat[:: n + 1] = 0.0
+        if self.width == 0:
+            return flat.reshape(n, n)
+        lo = np.array([e[1] for edges in g.preds for e in edges])
+        hi = np.array([e[2] for edges in g.preds for e in edges])
+        f_w, b_w = hi[self.f_w], lo[self.b_w]
+        f_dst, f_src, b_dst, b_src = self.f_dst, self.f_src, self.b_dst, self.b_src
+        for (fa, fb), (ba, bb) in zip(itertools.pairwise(self.f_at), itertools.pairwise(self.b_at), strict=True):
+            if fb > fa:
+                flat[f_dst[fa:fb]] = (flat[f_src[fa:fb]] + f_w[fa:fb]).max(axis=1)
+            if bb > ba:
+                flat[b_dst[ba:bb]] = (flat[b_src[ba:bb]] - b_w[ba:bb]).min(axis=1)
+        return flat.reshape(n, n)
+
+
+class _SweptGraph(PrecedenceGraph):
+    """A precedence graph of a :class:`_Shape`: its order and ancestors are the shape's, its
+    bound table comes from the shape's :class:`_BoundSweep` (the same table)."""
+
+    shape: _Shape
+
+    @property
+    def bounds(self) -> FloatArray:
+        """The table ``U`` of :func:`~ccr.verify.precedence.gap_bounds`, computed once."""
+        if self._bounds is None:
+            self._bounds = self.shape.sweep.table(self)
+        return self._bounds
+
+
+class _Shape:
+    """The structure of one precedence graph of a network: its nodes, chain edges (the robot and
+    the two positions each spans), barrier edges and, once known, its topological order,
+    ancestor table and bound sweep.  None of it depends on the drift (the nodes are events, an
+    edge joins two events whatever its band), so every network of the family (``with_drift``)
+    that builds the same graph shares it and computes only the bands."""
+
+    def __init__(
+        self, nodes: _Nodes, chain_edges: list[tuple[int, int, str, float, float]],
+        bar_edges: list[tuple[int, list[int]]],
+    ) -> None:
+        self.nodes = nodes
+        self.chain_edges = chain_edges
+        self.bar_edges = bar_edges
+        self._order: list[int] | None = None
+        self._anc: npt.NDArray[np.bool_] | None = None
+        self._sweep: _BoundSweep | None = None
+        self._first: PrecedenceGraph | None = None
+
+    def graph(self, bands: Sequence[tuple[float, float]]) -> PrecedenceGraph:
+        """The graph with chain edge ``k`` in band ``bands[k]``: built as ``_precedence_graph``
+        always built it (chain edges first, then each barrier's arrivals; parallel edges merged
+        by :func:`check_graph`), so its edge lists are in the same order."""
+        preds: list[list[tuple[int, float, float]]] = [[] for _ in range(self.nodes.count)]
+        for (a, b_, _, _, _), (lo, hi) in zip(self.chain_edges, bands, strict=True):
+            preds[b_].append((a, lo, hi))
+        for rn, arrivals in self.bar_edges:
+            preds[rn].extend((an, 0.0, 0.0) for an in arrivals)
+        g = _SweptGraph(check_graph(preds).preds)
+        g.shape = self
+        if self._first is None:
+            self._first = g
+            self._order, self._anc = g.order, g.anc
+        else:
+            g._order, g._anc = self._order, self._anc
+        return g
+
+    @property
+    def sweep(self) -> _BoundSweep:
+        """The bound sweep of this shape (built on first use)."""
+        if self._sweep is None:
+            assert self._first is not None
+            self._sweep = _BoundSweep(self._first)
+        return self._sweep
+
+
 def _events(a: str, span_a: PosSpan, b: str, span_b: PosSpan) -> list[PosEvent]:
     """The events of an overlap question: both starts, then the ends that exist."""
     (p1, p2), (q1, q2) = span_a, span_b
@@ -342,6 +486,9 @@ class TimingNetwork:
         }
         # Structure only, so shared with every network of another drift (with_drift).
         self._origin_starts: dict[int, tuple[dict[str, int], int | None]] = {}
+        #: The shapes of the precedence graphs built lately (:class:`_Shape`), shared the same way:
+        #: the drift bisection asks one question at a dozen drifts, each a network of its own.
+        self._shapes: dict[tuple[object, ...], _Shape] = {}
         self._prefix_cache: dict[str, tuple[list[float], list[float]]] = {}
         self.nominal_d: dict[str, FloatArray] = {
             r: np.array([0.0 if st.is_barrier else st.nominal for st in c], dtype=np.float64)
@@ -514,12 +661,13 @@ class TimingNetwork:
                         work.append(c)
         return need
 
-    def _edges(
+    def _edge_shape(
         self, events: Sequence[PosEvent], start: dict[str, int], need: dict[str, float], nodes: _Nodes
-    ) -> tuple[list[tuple[int, int, float, float]], dict[int, list[int]]]:
-        """The chain edges ``(from, to, lo, hi)`` of the needed stretches and, per barrier, its
-        arrival nodes."""
-        chain_edges: list[tuple[int, int, float, float]] = []
+    ) -> tuple[list[tuple[int, int, str, float, float]], dict[int, list[int]]]:
+        """The chain edges ``(from, to, robot, p, q)`` of the needed stretches (the stretch of
+        ``robot``'s chain between positions ``p`` and ``q``) and, per barrier, its arrival nodes:
+        the structure of the graph, the same under every drift."""
+        chain_edges: list[tuple[int, int, str, float, float]] = []
         bar_edges: dict[int, list[int]] = {}
         for r, top in need.items():
             if top < start[r]:
@@ -537,10 +685,30 @@ class TimingNetwork:
                 if q == p + 1 and st.barrier is not None:
                     bar_edges.setdefault(st.barrier, []).append(np_)
                 else:
-                    lo = _interp(self._plo[r], q) - _interp(self._plo[r], p)
-                    hi = _interp(self._phi[r], q) - _interp(self._phi[r], p)
-                    chain_edges.append((np_, nq, lo, hi))
+                    chain_edges.append((np_, nq, r, p, q))
         return chain_edges, bar_edges
+
+    def _chain_bands(self, chain_edges: Sequence[tuple[int, int, str, float, float]]) -> list[tuple[float, float]]:
+        """The band ``(lo, hi)`` of each chain edge under this network's drift: the differences of
+        the bounds' prefix sums at its ends, each entry as ``_plo``/``_phi`` hold it
+        (:func:`_lower_at`), so the same bits as ``_interp`` on those arrays."""
+        out: list[tuple[float, float]] = []
+        drift = self.drift
+        for _, _, r, p, q in chain_edges:
+            nom, band = self._prefix_lists(r)
+            e = drift[r]
+            out.append((_lower_at(nom, band, e, q) - _lower_at(nom, band, e, p),
+                        _upper_at(nom, band, e, q) - _upper_at(nom, band, e, p)))
+        return out
+
+    def _edges(
+        self, events: Sequence[PosEvent], start: dict[str, int], need: dict[str, float], nodes: _Nodes
+    ) -> tuple[list[tuple[int, int, float, float]], dict[int, list[int]]]:
+        """The chain edges ``(from, to, lo, hi)`` of the needed stretches and, per barrier, its
+        arrival nodes."""
+        shape, bar_edges = self._edge_shape(events, start, need, nodes)
+        bands = self._chain_bands(shape)
+        return [(a, b_, lo, hi) for (a, b_, _, _, _), (lo, hi) in zip(shape, bands, strict=True)], bar_edges
 
     def _reduce(self, events: Sequence[PosEvent]) -> _Reduced:
         """The distance graph over the origin, the needed barriers and ``events``."""
@@ -896,7 +1064,9 @@ class TimingNetwork:
         if local is None:
             local = self._gaps_locally(origin)
         if local:
-            g, nodes = self._precedence_graph(events, start, self._needed(events, start))
+            g, nodes = self._precedence_graph(
+                events, start, lambda: self._needed(events, start), ("past", *events)
+            )
         else:
             g, nodes = self._epoch_graph(origin, start)
         sa, sb = self._stretch(nodes, a, p1, p2, local), self._stretch(nodes, b, q1, q2, local)
@@ -1059,17 +1229,24 @@ class TimingNetwork:
         return self.max_difference((robot, s), (robot, s + 1))
 
     def _precedence_graph(
-        self, events: Sequence[PosEvent], start: dict[str, int], need: dict[str, float]
+        self, events: Sequence[PosEvent], start: dict[str, int],
+        need: dict[str, float] | Callable[[], dict[str, float]], key: tuple[object, ...] | None = None,
     ) -> tuple[PrecedenceGraph, _Nodes]:
-        """The precedence DAG of the stretches ``start .. need`` (node 0: the origin)."""
-        nodes = _Nodes(self.chains, start)
-        chain_edges, bar_edges = self._edges(events, start, need, nodes)
-        preds: list[list[tuple[int, float, float]]] = [[] for _ in range(nodes.count)]
-        for a, b_, lo, hi in chain_edges:
-            preds[b_].append((a, lo, hi))
-        for b, arrivals in bar_edges.items():
-            preds[nodes.release[b]].extend((an, 0.0, 0.0) for an in arrivals)
-        return check_graph(preds), nodes
+        """The precedence DAG of the stretches ``start .. need`` (node 0: the origin).
+
+        ``key`` names the graph's structure (its events, start and needs): a network of another
+        drift that asks for the same key reuses the structure, its topological order, ancestor
+        table and bound-table sweep (:class:`_Shape`), and only computes the bands."""
+        shape = None if key is None else self._shapes.get(key)
+        if shape is None:
+            nodes = _Nodes(self.chains, start)
+            chain_edges, bar_edges = self._edge_shape(events, start, need() if callable(need) else need, nodes)
+            shape = _Shape(nodes, chain_edges, [(nodes.release[b], arrivals) for b, arrivals in bar_edges.items()])
+            if key is not None:
+                if len(self._shapes) >= _SHAPES:
+                    del self._shapes[next(iter(self._shapes))]  # the oldest: questions come in runs
+                self._shapes[key] = shape
+        return shape.graph(self._chain_bands(shape.chain_edges)), shape.nodes
 
     def _epoch_graph(self, origin: int | None, start: dict[str, int]) -> tuple[PrecedenceGraph, _Nodes]:
         """The precedence DAG from the all-robot barrier ``origin`` (or the show start) to the
@@ -1082,7 +1259,7 @@ class TimingNetwork:
             need: dict[str, float] = {
                 r: float(len(self.chains[r]) if nxt is None else self.barpos[nxt][r] + 1) for r in self.robots
             }
-            self._gap_graphs[key] = self._precedence_graph(list(need.items()), start, need)
+            self._gap_graphs[key] = self._precedence_graph(list(need.items()), start, need, ("epoch", key))
         return self._gap_graphs[key]
 
 
