@@ -97,7 +97,11 @@ class DBM:
         if self.empty:
             return self
         v, s = self.v, self.s
-        if not bool(less_bound(c, strict, v[i, j], s[i, j])):
+        # less_bound on the one entry, in plain floats (the array version costs more than the
+        # test): the same comparisons, and an infinite entry against an infinite bound is a tie
+        # that is never tighter (inf - inf is nan there too).
+        old, old_strict = float(v[i, j]), bool(s[i, j])
+        if not (c < old - EPS or (abs(c - old) <= EPS and strict and not old_strict)):
             return self
         # Negative cycle through the new edge: x_j - x_i bound plus the new one below (0, <=).
         tot = v[j, i] + c

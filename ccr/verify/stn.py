@@ -310,10 +310,10 @@ class _BoundSweep:
         for (fa, fb), (ba, bb) in zip(itertools.pairwise(at_f), itertools.pairwise(at_b), strict=True):
             if fb > fa:
                 i = of[fa:fb]
-                depth[f_dst[i]] = depth[f_src[i]].max(axis=1) + 1
+                depth[f_dst[i]] = np.maximum.reduce(depth[f_src[i]], axis=1) + 1
             if bb > ba:
                 i = ob[ba:bb]
-                depth[b_dst[i]] = depth[b_src[i]].max(axis=1) + 1
+                depth[b_dst[i]] = np.maximum.reduce(depth[b_src[i]], axis=1) + 1
         d_f, d_b = depth[f_dst], depth[b_dst]
         of, ob = np.argsort(d_f, kind="stable"), np.argsort(d_b, kind="stable")
         self.f_dst, self.f_src, self.f_w = f_dst[of], f_src[of], slot[fv[of]]
@@ -333,11 +333,13 @@ class _BoundSweep:
         hi = np.array([e[2] for edges in g.preds for e in edges])
         f_w, b_w = hi[self.f_w], lo[self.b_w]
         f_dst, f_src, b_dst, b_src = self.f_dst, self.f_src, self.b_dst, self.b_src
+        # The ufuncs' own reductions: ``ndarray.max`` adds a Python wrapper per call.
+        most, least = np.maximum.reduce, np.minimum.reduce
         for (fa, fb), (ba, bb) in zip(itertools.pairwise(self.f_at), itertools.pairwise(self.b_at), strict=True):
             if fb > fa:
-                flat[f_dst[fa:fb]] = (flat[f_src[fa:fb]] + f_w[fa:fb]).max(axis=1)
+                flat[f_dst[fa:fb]] = most(flat[f_src[fa:fb]] + f_w[fa:fb], axis=1)
             if bb > ba:
-                flat[b_dst[ba:bb]] = (flat[b_src[ba:bb]] - b_w[ba:bb]).min(axis=1)
+                flat[b_dst[ba:bb]] = least(flat[b_src[ba:bb]] - b_w[ba:bb], axis=1)
         return flat.reshape(n, n)
 
 
@@ -1038,27 +1040,6 @@ class TimingNetwork:
         (p1, p2), (q1, q2) = span_a, span_b
         if a == b or p2 is None or q2 is None:
             return _UNDECIDED
-        if local is not False:
-            # The origin of ``_origin``: the latest all-robot barrier that both intervals follow.
-            full_a, full_b = self._full_after[a], self._full_after[b]
-            k = min(bisect.bisect_right(full_a, min(p1, p2)), bisect.bisect_right(full_b, min(q1, q2)))
-            at_a, at_b = (full_a[k - 1], full_b[k - 1]) if k else (0, 0)
-            if self._barrier_free(a, at_a, max(p1, p2)) and self._barrier_free(b, at_b, max(q1, q2)):
-                # Both intervals lie in the stretch that starts at the origin: the question's
-                # past is the origin and the four events, so x = y = the origin, t_y - t_x is 0
-                # (the range ``_gap_pair`` finds for x = y, its low end negated: -0.0) and every
-                # timing, the two extreme ones first, attains it.  No graph to build: most
-                # questions of the near-miss search and of the drift bisection are such (a show
-                # whose barriers are all-robot ``synchronize()``s asks nothing else).
-                return self._decide_on_gap(
-                    a, span_a, b, span_b, self.full_barriers[k - 1] if k else None,
-                    (_interp(self._plo[a], p1) - _interp(self._plo[a], at_a),
-                     _interp(self._phi[a], p1) - _interp(self._phi[a], at_a)),
-                    (_interp(self._plo[b], q1) - _interp(self._plo[b], at_b),
-                     _interp(self._phi[b], q1) - _interp(self._phi[b], at_b)),
-                    lambda: (-0.0, 0.0),
-                    lambda lo, hi: (0.0, 0.0, 0.0) if lo <= 0.0 <= hi else None,
-                )
         events = [(a, p1), (b, q1), (a, p2), (b, q2)]
         start, origin = self._origin(events)
         if local is None:
@@ -1086,13 +1067,6 @@ class TimingNetwork:
             a, span_a, b, span_b, origin, (lx, hx), (ly, hy), gap_range,
             lambda lo, hi: self._gap_between(g, pairs[0], xa, ya, lo, hi),
         )
-
-    def _barrier_free(self, r: str, lo: int, hi: float) -> bool:
-        """No barrier step of ``r`` in ``[lo, hi)``: nothing before position ``hi`` since ``lo``
-        waits for another robot (the test of :meth:`_needed`)."""
-        steps = self._bar_list[r]
-        k = bisect.bisect_left(steps, lo)
-        return k == len(steps) or steps[k] >= hi
 
     def _decide_on_gap(
         self, a: str, span_a: PosSpan, b: str, span_b: PosSpan, origin: int | None,

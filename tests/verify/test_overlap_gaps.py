@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ccr.verify.precedence import PrecedenceGraph, max_gap, max_gap_timing, node_times
-from ccr.verify.stn import _UNDECIDED, PosSpan, Step, TimingNetwork, Witness, _GapPair
+from ccr.verify.stn import _UNDECIDED, PosSpan, Step, TimingNetwork, Witness, _events, _GapPair
 from tests.verify.test_precedence import EXAMPLES, pairwise_networks
 
 
@@ -104,32 +104,38 @@ def test_gaps_decide_yes_and_no_past_a_pairwise_barrier() -> None:
 
 @settings(max_examples=EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(pairwise_networks(), st.data())
-def test_questions_in_the_origins_stretch_skip_the_graph_alike(net: TimingNetwork, data: st.DataObject) -> None:
-    """Two intervals in the stretch that starts at the origin are decided without a graph
-    (``_barrier_free``): the same answer, and the same witness to the bit, as on the graph of
-    the question's past that was built for them before."""
+def test_questions_in_the_origins_stretch_the_closed_form_decides_alike(net: TimingNetwork, data: st.DataObject) -> None:
+    """Two intervals with no barrier since the origin are answered by the closed form
+    (``_overlap_without_barriers``), which the path without the prefilter tries first: wherever
+    the gap decision on the graph of the question's past decides too, it says the same."""
     for _ in range(6):
         a = data.draw(st.sampled_from(net.robots))
         b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
         sa, sb = _span(net, data, a), _span(net, data, b)
-        with patch.object(TimingNetwork, "_barrier_free", lambda *_: False):  # the graph, always
-            on_graph = net._overlap_from_gaps(a, sa, b, sb, local=True)
-        assert net._overlap_from_gaps(a, sa, b, sb, local=True) == on_graph, (a, sa, b, sb)
+        closed = net._overlap_without_barriers(a, sa, b, sb, _events(a, sa, b, sb))
+        if closed is False:
+            continue
+        assert (closed is None) == (net.can_overlap_at(a, sa, b, sb, prefilter=False) is None)
+        on_graph = net._overlap_from_gaps(a, sa, b, sb, local=True)
+        if on_graph is not _UNDECIDED:
+            assert (on_graph is None) == (closed is None), (a, sa, b, sb)
 
 
 def test_a_question_in_the_origins_stretch_builds_no_graph(monkeypatch: pytest.MonkeyPatch) -> None:
-    # After the all-robot barrier, A's (3, 4) and B's (2, 3) lie in the stretches that start at
-    # its release: decided ("yes" at 30 %, with a witness; "no" at 1 %) with no graph built.
+    # After the all-robot barrier, A's (3, 4) and B's (3, 4) lie in the stretches that start at
+    # its release: decided ("yes" at 30 %, with a witness; "no" at 1 %) by the closed form, with
+    # no graph built.
     chains = {"A": [Step(4.0), Step(barrier=0), Step(10.0), Step(1.0)], "B": [Step(3.0), Step(barrier=0), Step(11.5), Step(1.0)]}
 
     def no_graph(*_: object) -> None:
         raise AssertionError("a graph was built")
 
     monkeypatch.setattr(TimingNetwork, "_precedence_graph", no_graph)
-    yes = TimingNetwork(chains, {0: ("A", "B")}, 0.3)._overlap_from_gaps("A", (3, 4), "B", (3, 4), local=True)
+    yes = TimingNetwork(chains, {0: ("A", "B")}, 0.3).can_overlap_at("A", (3, 4), "B", (3, 4), prefilter=False)
     assert isinstance(yes, Witness)
     assert yes.times[("A", 3)] < yes.times[("B", 4)] and yes.times[("B", 3)] < yes.times[("A", 4)]
-    assert TimingNetwork(chains, {0: ("A", "B")}, 0.01)._overlap_from_gaps("A", (3, 4), "B", (3, 4), local=True) is None
+    no = TimingNetwork(chains, {0: ("A", "B")}, 0.01).can_overlap_at("A", (3, 4), "B", (3, 4), prefilter=False)
+    assert no is None
 
 
 def _closed_form_on_arrays(
@@ -213,8 +219,7 @@ def _recorded_ranges(
     net: TimingNetwork, a: str, sa: PosSpan, b: str, sb: PosSpan, local: bool
 ) -> tuple[list[tuple[float, float]], object]:
     """The gap ranges the gap decision computes (on the past's graph or the epoch graph) and
-    its verdict, on a fresh network (no gap pair kept from another question) and on the graph
-    even in the origin's stretch (where the past needs none)."""
+    its verdict, on a fresh network (no gap pair kept from another question)."""
     import ccr.verify.stn as stn_module
 
     real = stn_module._gap_pair
@@ -226,7 +231,7 @@ def _recorded_ranges(
         return pair
 
     fresh = net.with_drift(net.drift)
-    with patch.object(stn_module, "_gap_pair", recorded), patch.object(TimingNetwork, "_barrier_free", lambda *_: False):
+    with patch.object(stn_module, "_gap_pair", recorded):
         verdict = fresh._overlap_from_gaps(a, sa, b, sb, local=local)
     return seen, verdict
 
