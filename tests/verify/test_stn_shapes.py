@@ -75,7 +75,8 @@ def test_a_bisections_networks_share_the_graph_of_a_question(
         scaled = net.with_drift({r: e * scale for r, e in net.drift.items()})
         alone = _unshared(scaled)
         start, origin = scaled._origin(events)
-        g, nodes = scaled._precedence_graph(events, start, lambda: scaled._needed(events, start), ("past", *events))
+        need = scaled._needed(events, start)
+        g, nodes = scaled._precedence_graph(events, start, need, ("past", *events))
         h, other = alone._precedence_graph(events, start, alone._needed(events, start))
         assert nodes.node == other.node and nodes.release == other.release
         _same_graph(g, h)
