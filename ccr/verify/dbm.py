@@ -48,8 +48,19 @@ def close(v: FloatArray, s: BoolArray) -> bool:
     system is empty iff some diagonal entry is below ``(0, <=)``.
     """
     n = v.shape[0]
+    # Without a strict bound none appears (a sum is strict only if a part is), and a bound is
+    # then tighter only by value: less_bound's tie term is never true.
+    plain = not s.any()
     for k in range(n):
         cv = v[:, k : k + 1] + v[k : k + 1, :]
+        if plain:
+            with np.errstate(invalid="ignore"):
+                better = cv < v - EPS
+            np.copyto(v, cv, where=better)
+            d = np.diagonal(v)
+            if (d < -EPS).any():
+                return False
+            continue
         cs = s[:, k : k + 1] | s[k : k + 1, :]
         better = less_bound(cv, cs, v, s)
         if better.any():
@@ -112,6 +123,15 @@ class DBM:
         s[i, j] = strict
         # Every shortest path that improves goes x -> i -> j -> y through the new edge.
         cv = v[:, i : i + 1] + c + v[j : j + 1, :]
+        if not strict and not s[:, i].any() and not s[j, :].any():
+            # No path through the new edge is strict: a bound is tighter only by value (the
+            # tie term of less_bound needs a strict new bound), and what it replaces turns
+            # non-strict.  The same entries as the general test, in three array passes.
+            with np.errstate(invalid="ignore"):
+                better = cv < v - EPS
+            np.copyto(v, cv, where=better)
+            np.copyto(s, False, where=better)
+            return self
         cs = s[:, i : i + 1] | strict | s[j : j + 1, :]
         better = less_bound(cv, cs, v, s)
         v[better] = cv[better]
