@@ -1029,7 +1029,8 @@ class TimingNetwork:
         ``(A, B)``, where a bisection finds it.
 
         ``local``: on the precedence graph of the question's causal past only, built for it (a
-        network of the drift bisection asks one question); ``False``: on the stretch's whole
+        network of the drift bisection asks one question; the graph's structure is shared by
+        the bisection's networks, :class:`_Shape`); ``False``: on the stretch's whole
         (epoch) graph, kept with its gap ranges for every question of the network; ``None``: the
         questions without the prefilter, on the past for the first few of an origin and on the
         epoch graph after them (:meth:`_gaps_locally`).  Both graphs give the same ranges

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ccr.verify.precedence import PrecedenceGraph, check_graph, gap_bounds
-from ccr.verify.stn import _UNDECIDED, TimingNetwork, _BoundSweep, _events, _Shape
+from ccr.verify.stn import _UNDECIDED, PosEvent, TimingNetwork, _BoundSweep, _events, _Shape
 from tests.verify.test_overlap_gaps import _span
 from tests.verify.test_precedence import EXAMPLES, pairwise_networks, random_dags
 
@@ -68,9 +68,10 @@ def test_a_bisections_networks_share_the_graph_of_a_question(
     a = data.draw(st.sampled_from(net.robots))
     b = data.draw(st.sampled_from([r for r in net.robots if r != a]))
     sa, sb = _span(net, data, a), _span(net, data, b)
-    events = [(a, sa[0]), (b, sb[0]), (a, sa[1]), (b, sb[1])]
-    if sa[1] is None or sb[1] is None:
+    (p1, p2), (q1, q2) = sa, sb
+    if p2 is None or q2 is None:
         return
+    events: list[PosEvent] = [(a, p1), (b, q1), (a, p2), (b, q2)]
     for scale in scales:
         scaled = net.with_drift({r: e * scale for r, e in net.drift.items()})
         alone = _unshared(scaled)
@@ -100,7 +101,7 @@ def test_the_shape_cache_stays_small() -> None:
     for k in range(_SHAPES + 5):
         events = [("A", float(k)), ("B", 0.0), ("A", float(k + 1)), ("B", 1.0)]
         start, _ = net._origin(events)
-        net._precedence_graph(events, start, lambda e=events, s=start: net._needed(e, s), ("past", *events))
+        net._precedence_graph(events, start, net._needed(events, start), ("past", *events))
     assert len(net._shapes) == _SHAPES
     assert ("past", ("A", float(_SHAPES + 4)), ("B", 0.0), ("A", float(_SHAPES + 5)), ("B", 1.0)) in net._shapes
     assert ("past", ("A", 0.0), ("B", 0.0), ("A", 1.0), ("B", 1.0)) not in net._shapes
