@@ -172,21 +172,7 @@ class RobotMotion:
     def state(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Exact (x, y, heading) at ``times``: ``state_at``, bit for bit, in one numpy pass over
         every segment the times fall in."""
-        times = np.asarray(times, dtype=np.float64)
-        p = self.plan.decl.initial_pose
-        n = times.shape[0]
-        x, y, h = np.full(n, p.x), np.full(n, p.y), np.full(n, p.heading)
-        if n == 0 or self.t_starts.size == 0:
-            return x, y, h
-        owner = np.searchsorted(self.t_starts, times, side="right") - 1
-        placed = np.flatnonzero(owner >= 0)
-        seg = owner[placed]
-        moves = self._has_path[seg]
-        hold, held = placed[~moves], seg[~moves]
-        x[hold], y[hold], h[hold] = self._hold[held, 0], self._hold[held, 1], self._hold[held, 2]
-        go, seg = placed[moves], seg[moves]
-        s = self._profiles.progress(seg, times[go] - self.t_starts[seg])
-        x[go], y[go], h[go] = self._paths.pose(self._path_row[seg], s)
+        x, y, h, _ = self._poses(times, with_arc=False)
         return x, y, h
 
     def corners_at(self, times: FloatArray, clearance: float = 0.0) -> FloatArray:
@@ -198,25 +184,36 @@ class RobotMotion:
         """``(corners_at(times, clearance), arc_at(times))``, bit for bit, from one segment lookup
         and one progress evaluation (the drift analysis's halving boxes need both at the same
         times; a wait's progress, which ``arc_at`` computes and discards, is not computed)."""
+        x, y, h, arc = self._poses(times, with_arc=True)
+        assert arc is not None
+        return footprint_corners(self.rtype, x, y, h, clearance), arc
+
+    def _poses(
+        self, times: FloatArray, with_arc: bool
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None]:
+        """:meth:`state` at ``times`` and, if ``with_arc``, :meth:`arc_at` from the same segment
+        lookup and progress evaluation."""
         times = np.asarray(times, dtype=np.float64)
         p = self.plan.decl.initial_pose
         n = times.shape[0]
         x, y, h = np.full(n, p.x), np.full(n, p.y), np.full(n, p.heading)
-        arc = np.zeros(times.shape)
-        if n and self.t_starts.size:
-            owner = np.searchsorted(self.t_starts, times, side="right") - 1
-            placed = np.flatnonzero(owner >= 0)
-            seg = owner[placed]
-            moves = self._has_path[seg]
-            hold, held = placed[~moves], seg[~moves]
-            x[hold], y[hold], h[hold] = self._hold[held, 0], self._hold[held, 1], self._hold[held, 2]
-            go, seg_go = placed[moves], seg[moves]
-            s = self._profiles.progress(seg_go, times[go] - self.t_starts[seg_go])
-            x[go], y[go], h[go] = self._paths.pose(self._path_row[seg_go], s)
+        arc = np.zeros(times.shape) if with_arc else None
+        if n == 0 or self.t_starts.size == 0:
+            return x, y, h, arc
+        owner = np.searchsorted(self.t_starts, times, side="right") - 1
+        placed = np.flatnonzero(owner >= 0)
+        seg = owner[placed]
+        moves = self._has_path[seg]
+        hold, held = placed[~moves], seg[~moves]
+        x[hold], y[hold], h[hold] = self._hold[held, 0], self._hold[held, 1], self._hold[held, 2]
+        go, seg_go = placed[moves], seg[moves]
+        s = self._profiles.progress(seg_go, times[go] - self.t_starts[seg_go])
+        x[go], y[go], h[go] = self._paths.pose(self._path_row[seg_go], s)
+        if arc is not None:
             # arc_at: the segment's start plus its progress, plus 0.0 for a wait (as np.where gives it).
             arc[hold] = self._s_start[held] + 0.0
             arc[go] = self._s_start[seg_go] + s
-        return footprint_corners(self.rtype, x, y, h, clearance), arc
+        return x, y, h, arc
 
     def arc_at(self, times: FloatArray) -> FloatArray:
         """Distance travelled since the show began (m, non-decreasing) at ``times``."""
