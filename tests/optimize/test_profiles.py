@@ -212,6 +212,12 @@ def test_a_curvature_jump_asks_a_wheel_at_most_one_period_of_acceleration(rtype:
     path = data.draw(paths(rtype, jumps=True, cusps=False))
     speed = data.draw(speeds(rtype))
     prof = profile_segment(_segment(None, speed), path, rtype).profile
+    _assert_every_jump_held(path, prof, rtype)
+
+
+def _assert_every_jump_held(path: Path, prof: Profile, rtype: RobotType) -> None:
+    """At every curvature jump of ``path``, the wheels' step and the period around it ask at most
+    the wheel-acceleration limit."""
     edges = np.cumsum([p.length for p in path.pieces])
     for i in range(1, len(path.pieces)):
         k0, k1 = path.pieces[i - 1].k_end, path.pieces[i].k_start
@@ -238,14 +244,7 @@ def test_a_curvature_jump_in_a_shaped_move_asks_a_wheel_at_most_one_period(rtype
     res = profile_segment(_segment(control, speed), path, rtype)
     prof = res.profile
     _check_limits(path, prof, rtype)
-    edges = np.cumsum([p.length for p in path.pieces])
-    for i in range(1, len(path.pieces)):
-        k0, k1 = path.pieces[i - 1].k_end, path.pieces[i].k_start
-        if abs(k1 - k0) <= 1e-9:
-            continue
-        t_at = _exact_time(prof, float(edges[i - 1]))
-        v_at = float(_exact_speed(prof, np.array([t_at]))[0])
-        assert _jump_load(rtype, k0, k1, v_at, _period_accels(prof, t_at)) <= 1.0 + REL
+    _assert_every_jump_held(path, prof, rtype)
 
 
 @pytest.mark.parametrize(
